@@ -1,0 +1,1 @@
+"""Sub-commands of the ``fdident`` CLI (one module each)."""

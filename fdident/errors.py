@@ -1,0 +1,97 @@
+"""The package's exceptions.
+
+Every error caused by user input names *where* it happened: the file, and the
+row, column or key inside it. The CLI prints ``str(error)`` on one line and
+exits non-zero.
+"""
+
+from __future__ import annotations
+
+
+class FdidentError(Exception):
+    """Base class of every fdident error.
+
+    Parameters
+    ----------
+    message
+        What is wrong, in words a damper engineer understands.
+    file
+        The file the problem was found in, if any.
+    location
+        Where in the file: ``"row 12"``, ``"column 'force [N]'"``, ``"key 'A_p'"``.
+    """
+
+    def __init__(self, message: str, *, file: object = None, location: str | None = None):
+        self.message = message
+        self.file = None if file is None else str(file)
+        self.location = location
+        super().__init__(self.__str__())
+
+    def __str__(self) -> str:
+        where = ", ".join(part for part in (self.file, self.location) if part)
+        return f"{where}: {self.message}" if where else self.message
+
+
+# Units and parameters ------------------------------------------------------------------------
+
+
+class UnitError(FdidentError):
+    """A unit string cannot be parsed, or is not compatible with the expected dimension."""
+
+
+class ParameterError(FdidentError):
+    """A parameter file or value is invalid (unknown key, missing unit, out of bounds, ...)."""
+
+
+class ConfigError(FdidentError):
+    """A settings, plan or study file is invalid."""
+
+
+# Rig data ------------------------------------------------------------------------------------
+
+
+class TraceError(FdidentError):
+    """A rig trace file cannot be read or fails validation."""
+
+
+class MissingColumnError(TraceError):
+    """A required column is absent from a rig trace file."""
+
+
+class TimeAxisError(TraceError):
+    """Time is not strictly increasing, or its sampling has gaps."""
+
+
+class NonFiniteError(TraceError):
+    """A used channel holds NaN or infinite values."""
+
+
+class PlanError(TraceError):
+    """``plan.csv`` is inconsistent with itself or with the trace files."""
+
+
+class ClippedSignalError(TraceError):
+    """A channel shows flat tops at a sensor limit."""
+
+
+# Model, simulation and fit -------------------------------------------------------------------
+
+
+class ModelOptionError(FdidentError):
+    """An unknown model option or option value."""
+
+
+class StrokeError(FdidentError):
+    """A test input drives the damper beyond its usable stroke."""
+
+
+class SimulationError(FdidentError):
+    """The integrator failed or the response did not settle."""
+
+
+class FitError(FdidentError):
+    """The identification problem is ill-posed or could not be set up."""
+
+
+class ConvergenceError(FitError):
+    """The optimiser stopped without converging."""
