@@ -1,0 +1,1 @@
+"""Model equations: smoothing primitives, valve laws, the damper and the quarter car."""

@@ -1,0 +1,365 @@
+"""Rig-test simulation: sine tests to periodic steady state and measured inputs.
+
+The integrator (CVODES or IDAS) is built once per option set with the damper
+parameters as symbols, and called once per cycle (sine) or per chunk of samples
+(measured input) with grid output. Tolerances live in one place,
+:class:`SimulationSettings`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+import pandas as pd
+
+from fdident.errors import ConfigError, SimulationError, StrokeError
+from fdident.model.damper import DamperModel, stroke_limits
+from fdident.parameters import ParameterSet
+from fdident.plan import SineRun, TestPlan
+
+
+@dataclass
+class SimulationSettings:
+    """Integrator and steady-state settings (one place for every tolerance).
+
+    Attributes
+    ----------
+    integrator
+        ``cvodes`` (BDF, default) or ``idas``.
+    rtol, atol
+        Relative and absolute tolerance; atol applies to scaled states [MPa, cm³].
+        1e-6 / 1e-8 agreed with a 1e-8 / 1e-10 reference within 0.1 N.
+    max_num_steps
+        Step cap of one integrator call, so a bad parameter set fails instead of hanging.
+    points_per_cycle
+        Output points per cycle of a sine test [-].
+    steady_tolerance
+        Periodic steady state: change of both peak forces between consecutive cycles [N].
+    max_cycles
+        Give up settling after this many cycles [-].
+    chunk_samples
+        Samples per integrator call for measured inputs [-].
+    """
+
+    integrator: str = "cvodes"
+    rtol: float = 1e-6
+    atol: float = 1e-8
+    max_num_steps: int = 50_000
+    points_per_cycle: int = 400
+    steady_tolerance: float = 0.5
+    max_cycles: int = 60
+    chunk_samples: int = 500
+
+    def validate(self) -> SimulationSettings:
+        if self.integrator not in ("cvodes", "idas"):
+            raise ConfigError(f"integrator {self.integrator!r} is not cvodes or idas")
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name != "integrator" and not value > 0:
+                raise ConfigError(f"setting {f.name}={value!r} must be positive")
+        if self.points_per_cycle < 8:
+            raise ConfigError("points_per_cycle must be at least 8")
+        return self
+
+    def integrator_options(self) -> dict:
+        return {
+            "abstol": self.atol,
+            "reltol": self.rtol,
+            "max_num_steps": int(self.max_num_steps),
+        }
+
+
+@dataclass
+class SimulationResult:
+    """Time series of one simulated run (SI, rebound positive)."""
+
+    time: np.ndarray  # [s]
+    displacement: np.ndarray  # [m]
+    velocity: np.ndarray  # [m/s]
+    force: np.ndarray  # [N]
+    rebound_pressure: np.ndarray  # [Pa]
+    compression_pressure: np.ndarray  # [Pa]
+    pilot_pressure: np.ndarray  # [Pa]
+    gas_pressure: np.ndarray  # [Pa]
+    fd_opening: np.ndarray  # [-]
+    final_state: np.ndarray = field(repr=False)
+    frequency: float | None = None  # [Hz]
+    cycles: int = 0  # cycles simulated to reach steady state (sine tests)
+    settled: bool = True
+
+    @property
+    def peak_rebound_force(self) -> float:
+        """Largest rebound (tension) force [N]."""
+        return float(np.max(self.force))
+
+    @property
+    def peak_compression_force(self) -> float:
+        """Largest compression force, as a positive magnitude [N]."""
+        return float(-np.min(self.force))
+
+    COLUMNS = {
+        "time [s]": ("time", 1.0),
+        "displacement [mm]": ("displacement", 1e3),
+        "velocity [m/s]": ("velocity", 1.0),
+        "force [N]": ("force", 1.0),
+        "rebound_pressure [MPa]": ("rebound_pressure", 1e-6),
+        "compression_pressure [MPa]": ("compression_pressure", 1e-6),
+        "pilot_pressure [MPa]": ("pilot_pressure", 1e-6),
+        "gas_pressure [MPa]": ("gas_pressure", 1e-6),
+        "fd_opening [-]": ("fd_opening", 1.0),
+    }
+
+    def to_frame(self) -> pd.DataFrame:
+        """The traces as a table with units in the column names."""
+        return pd.DataFrame(
+            {col: getattr(self, name) * scale for col, (name, scale) in self.COLUMNS.items()}
+        )
+
+
+class Simulator:
+    """Simulates rig tests of one damper model; integrators are built once and reused.
+
+    Parameters
+    ----------
+    options
+        Model options (:class:`fdident.model.damper.ModelOptions` or mapping).
+    settings
+        :class:`SimulationSettings`.
+    """
+
+    def __init__(self, options=None, settings: SimulationSettings | None = None):
+        self.model = DamperModel(options)
+        self.settings = (settings or SimulationSettings()).validate()
+
+    @property
+    def options(self):
+        return self.model.options
+
+    # Integrators, built once ----------------------------------------------------------------
+
+    @cached_property
+    def _sine_integrator(self) -> ca.Function:
+        """One cycle of a sine test in normalised time τ = f·t ∈ [0, 1]."""
+        m = self.model
+        tau = ca.SX.sym("tau")
+        amplitude, frequency = ca.SX.sym("amplitude"), ca.SX.sym("frequency")
+        phase = 2 * math.pi * tau
+        x = amplitude * ca.sin(phase)
+        v = 2 * math.pi * frequency * amplitude * ca.cos(phase)
+        ode = m.rhs(m.state, x, v, m.p) / frequency
+        dae = {"x": m.state, "t": tau, "p": ca.vertcat(m.p, amplitude, frequency), "ode": ode}
+        grid = np.arange(1, self.settings.points_per_cycle + 1) / self.settings.points_per_cycle
+        return ca.integrator(
+            "sine_cycle", self.settings.integrator, dae, 0.0, grid,
+            self.settings.integrator_options(),
+        )  # fmt: skip
+
+    @cached_property
+    def _sample_integrator(self) -> ca.Function:
+        """A chunk of samples; u = (x_mid, v, dt) held over each sample interval.
+
+        Time is counted in samples, so dt may vary from sample to sample; a padded
+        interval has dt = 0 and changes nothing.
+        """
+        m = self.model
+        u = ca.SX.sym("u", 3)
+        ode = u[2] * m.rhs(m.state, u[0], u[1], m.p)
+        dae = {"x": m.state, "u": u, "p": m.p, "ode": ode}
+        grid = np.arange(1, self.settings.chunk_samples + 1, dtype=float)
+        return ca.integrator(
+            "sample_chunk", self.settings.integrator, dae, 0.0, grid,
+            self.settings.integrator_options(),
+        )  # fmt: skip
+
+    # Sine tests ----------------------------------------------------------------------------
+
+    def check_stroke(self, params: ParameterSet, x_min: float, x_max: float, what: str) -> None:
+        """Refuse an input that leaves the usable stroke (chamber volumes would reach zero)."""
+        low, high = stroke_limits(params)
+        if x_min <= low or x_max >= high:
+            raise StrokeError(
+                f"{what} spans {x_min * 1e3:.1f} to {x_max * 1e3:.1f} mm, beyond the usable "
+                f"stroke {low * 1e3:.1f} to {high * 1e3:.1f} mm (chamber volume would reach zero)"
+            )
+
+    def run_sine(
+        self, params: ParameterSet, frequency: float, peak_velocity: float
+    ) -> SimulationResult:
+        """Simulate x = a·sin(2πft), a = v/(2πf), from rest to periodic steady state.
+
+        Returns the last (settled) cycle, closed: N+1 points from its start to its end.
+
+        Raises
+        ------
+        StrokeError
+            If the amplitude exceeds the usable stroke.
+        SimulationError
+            If the integrator fails or the peaks do not settle within ``max_cycles``.
+        """
+        run = SineRun(float(frequency), float(peak_velocity))
+        if not (run.frequency > 0 and run.peak_velocity > 0):
+            raise ConfigError(f"frequency and peak velocity must be positive ({run.name})")
+        a = run.amplitude
+        self.check_stroke(params, -a, a, f"sine test {run.name}")
+        s = self.settings
+        p = params.vector()
+        integrator_p = [*p, a, run.frequency]
+        state = self.model.initial_state(params)
+        tau = np.arange(0, s.points_per_cycle + 1) / s.points_per_cycle
+        x = a * np.sin(2 * np.pi * tau)
+        v = 2 * np.pi * run.frequency * a * np.cos(2 * np.pi * tau)
+        previous = None
+        cycle = 0
+        for cycle in range(1, s.max_cycles + 1):  # noqa: B007 (cycle is used after the loop)
+            try:
+                xf = np.asarray(self._sine_integrator(x0=state, p=integrator_p)["xf"])
+            except RuntimeError as exc:
+                raise SimulationError(f"integrator failed in {run.name}: {exc}") from None
+            states = np.hstack([state[:, None], xf])
+            y = self.model.evaluate_outputs(states, x, v, p)
+            peaks = np.array([y["force"].max(), y["force"].min()])
+            state = xf[:, -1]
+            if previous is not None and np.all(np.abs(peaks - previous) < s.steady_tolerance):
+                break
+            previous = peaks
+        else:
+            raise SimulationError(
+                f"{run.name} did not settle within {s.max_cycles} cycles "
+                f"(peak change {np.abs(peaks - previous).max():.2f} N)"
+            )
+        time = (cycle - 1 + tau) / run.frequency
+        return self._result(time, x, v, y, state, frequency=run.frequency, cycles=cycle)
+
+    def run_plan(self, params: ParameterSet, plan: TestPlan, progress=None) -> list[PlanRun]:
+        """Every run of a plan; runs beyond the stroke are returned as skipped with the reason."""
+        results = []
+        for index, run in enumerate(plan.runs):
+            try:
+                result = self.run_sine(params, run.frequency, run.peak_velocity)
+                results.append(PlanRun(run, result, "ok"))
+            except StrokeError as exc:
+                results.append(PlanRun(run, None, f"skipped: {exc.message}"))
+            if progress is not None:
+                progress(index + 1, len(plan.runs), run, results[-1].status)
+        return results
+
+    # Measured inputs -----------------------------------------------------------------------
+
+    def run_measured(
+        self,
+        params: ParameterSet,
+        time: np.ndarray,
+        displacement: np.ndarray,
+        frequency: float | None = None,
+        initial_state: np.ndarray | None = None,
+    ) -> SimulationResult:
+        """Simulate a measured displacement record x(t) [s, m].
+
+        The displacement is interpolated linearly between samples, so the velocity is
+        constant over each sample interval. If ``frequency`` [Hz] is given, the first
+        cycle of the record is repeated until the peak forces settle (periodic
+        pre-roll), so the record starts from the periodic state rather than from rest.
+        """
+        time = np.asarray(time, dtype=float)
+        x = np.asarray(displacement, dtype=float)
+        if time.ndim != 1 or time.shape != x.shape or time.size < 2:
+            raise SimulationError("time and displacement must be 1-D arrays of equal length >= 2")
+        dt = np.diff(time)
+        if not np.all(dt > 0):
+            raise SimulationError("time must be strictly increasing")
+        self.check_stroke(params, float(x.min()), float(x.max()), "measured displacement")
+        p = params.vector()
+        inputs = np.vstack([0.5 * (x[1:] + x[:-1]), np.diff(x) / dt, dt])
+        state = self.model.initial_state(params) if initial_state is None else initial_state
+        if frequency is not None:
+            state = self._preroll(state, inputs, time, frequency, p)
+        states = np.hstack([state[:, None], self._integrate_samples(state, inputs, p)])
+        v = np.gradient(x, time)
+        y = self.model.evaluate_outputs(states, x, v, p)
+        return self._result(time, x, v, y, states[:, -1], frequency=frequency)
+
+    def _integrate_samples(self, state, inputs, p) -> np.ndarray:
+        """States after each sample interval, (n_states, n_intervals)."""
+        chunk = self.settings.chunk_samples
+        n = inputs.shape[1]
+        out = np.empty((self.model.n_states, n))
+        for start in range(0, n, chunk):
+            u = inputs[:, start : start + chunk]
+            width = u.shape[1]
+            if width < chunk:  # pad with zero-length intervals
+                u = np.hstack([u, np.tile(np.array([[u[0, -1]], [0.0], [0.0]]), chunk - width)])
+            try:
+                xf = np.asarray(self._sample_integrator(x0=state, p=p, u=u)["xf"])
+            except RuntimeError as exc:
+                raise SimulationError(f"integrator failed at sample {start}: {exc}") from None
+            out[:, start : start + width] = xf[:, :width]
+            state = xf[:, width - 1]
+        return out
+
+    def _preroll(self, state, inputs, time, frequency, p) -> np.ndarray:
+        period = time[0] + 1.0 / frequency
+        n_cycle = max(int(np.searchsorted(time, period)), 2)
+        cycle_inputs = inputs[:, :n_cycle]
+        previous = None
+        for _ in range(self.settings.max_cycles):
+            states = self._integrate_samples(state, cycle_inputs, p)
+            force = np.asarray(
+                self.model.force.map(states.shape[1])(
+                    states, cycle_inputs[0:1], cycle_inputs[1:2], p
+                )
+            ).ravel()
+            peaks = np.array([force.max(), force.min()])
+            state = states[:, -1]
+            if previous is not None and np.all(
+                np.abs(peaks - previous) < self.settings.steady_tolerance
+            ):
+                return state
+            previous = peaks
+        raise SimulationError(f"pre-roll did not settle within {self.settings.max_cycles} cycles")
+
+    def _result(self, time, x, v, y, final_state, **extra) -> SimulationResult:
+        return SimulationResult(
+            time=time,
+            displacement=x,
+            velocity=v,
+            force=y["force"],
+            rebound_pressure=y["rebound_pressure"],
+            compression_pressure=y["compression_pressure"],
+            pilot_pressure=y["pilot_pressure"],
+            gas_pressure=y["gas_pressure"],
+            fd_opening=y["fd_opening"],
+            final_state=np.asarray(final_state, dtype=float),
+            **extra,
+        )
+
+
+@dataclass
+class PlanRun:
+    """A plan entry with its result (``None`` when skipped) and status text."""
+
+    run: SineRun
+    result: SimulationResult | None
+    status: str
+
+
+def peaks_table(results: list[PlanRun]) -> pd.DataFrame:
+    """One row per run: frequency, peak velocity, amplitude, peak forces, status."""
+    rows = []
+    for entry in results:
+        r = entry.result
+        rows.append(
+            {
+                "frequency [Hz]": entry.run.frequency,
+                "peak_velocity [m/s]": entry.run.peak_velocity,
+                "amplitude [mm]": entry.run.amplitude * 1e3,
+                "rebound_force [N]": r.peak_rebound_force if r else np.nan,
+                "compression_force [N]": r.peak_compression_force if r else np.nan,
+                "cycles": r.cycles if r else 0,
+                "status": entry.status,
+            }
+        )
+    return pd.DataFrame(rows)
