@@ -49,8 +49,9 @@ OUTPUT_NAMES = (
     "base_flow",
     "accumulator_flow",
     "fd_flow",
+    "accumulator_volume",
 )
-OUTPUT_UNITS = ("N", "Pa", "Pa", "Pa", "Pa", "-", "m^3/s", "m^3/s", "m^3/s", "m^3/s")
+OUTPUT_UNITS = ("N", "Pa", "Pa", "Pa", "Pa", "-", "m^3/s", "m^3/s", "m^3/s", "m^3/s", "m^3")
 
 _CHOICES = {
     "variant": ("fd", "conventional"),
@@ -244,8 +245,9 @@ class DamperModel:
             net_force = (p_ctrl - p_ref) * P["A_a"] - P["F_0a"]
             force_width = w * P["A_a"]
             x_a = ramp(net_force, force_width) / P["k_a"]
+            V_acc = P["V_a0"] + P["A_a"] * x_a
             compliance = P["A_a"] ** 2 / P["k_a"] * smoothstep(net_force, force_width)
-            a_acc = (P["V_a0"] + P["A_a"] * x_a) / P["beta"]
+            a_acc = V_acc / P["beta"]
             if o.accumulator_reference == "absolute":
                 dp_c = compression_balance / a_c
                 dp_ctrl = q_acc / (a_acc + compliance)
@@ -257,12 +259,12 @@ class DamperModel:
                 dp_ctrl = (q_acc * (a_c + compliance) + compliance * compression_balance) / det
         else:
             dp_c = compression_balance / a_c
-            dp_ctrl = ca.SX(0)
+            dp_ctrl = V_acc = ca.SX(0)
         dp_r = rebound_balance * P["beta"] / V_r
 
         derivative = ca.vertcat(dp_r / MPA, dp_c / MPA, dp_ctrl / MPA, -q_base / CM3)
         force = annulus * p_r - P["A_p"] * p_c + P["A_pr"] * p_g  # Eq. 21
-        outputs = [force, p_r, p_c, p_ctrl, p_g, x_fd, q_piston, q_base, q_acc, q_fd]
+        outputs = [force, p_r, p_c, p_ctrl, p_g, x_fd, q_piston, q_base, q_acc, q_fd, V_acc]
         return derivative, outputs
 
     # Numbers -------------------------------------------------------------------------------

@@ -1,0 +1,108 @@
+"""``fdident simulate``: run a sine test plan (Tab. 3) to periodic steady state."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from fdident.model.damper import ModelOptions
+from fdident.outputs import progress_printer, staged_output
+from fdident.parameters import load_parameters
+from fdident.plan import load_plan
+from fdident.simulate import SimulationSettings, Simulator, peaks_table
+
+#: Runs shown in the loop plots (paper Figs. 12-13): frequencies [Hz] x peak velocities [m/s].
+LOOP_FREQUENCIES = (1.0, 6.0, 12.0)
+LOOP_VELOCITIES = (0.25, 0.5)
+
+
+def add_parser(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "simulate",
+        help="simulate a sine test plan to periodic steady state",
+        description=(
+            "Simulate every run of a sine test plan with a parameter set, to periodic steady "
+            "state, and write peak forces (peaks.csv), the settled cycle of each run "
+            "(traces/*.csv) and loop and falloff plots (PNG)."
+        ),
+    )
+    parser.add_argument("--params", required=True, type=Path, help="parameter YAML file")
+    parser.add_argument(
+        "--plan", required=True, type=Path, help="test plan YAML (e.g. configs/tab3_plan.yaml)"
+    )
+    parser.add_argument("--out", required=True, type=Path, help="output folder")
+    add_model_arguments(parser)
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    parser.set_defaults(run=run)
+
+
+def add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """The model-option and integrator flags shared by every simulating command."""
+    parser.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help=(
+            "model option (repeatable): variant=fd|conventional, relief_law=linear|printed, "
+            "accumulator_reference=absolute|compression, fd_opening=corrected|printed, "
+            "fd_area=linear|quadratic, smoothing=<width in MPa>"
+        ),
+    )
+    parser.add_argument(
+        "--integrator", choices=("cvodes", "idas"), default="cvodes", help="SUNDIALS integrator"
+    )
+
+
+def simulator_from_args(args) -> Simulator:
+    options = ModelOptions.from_strings(args.option)
+    return Simulator(options, SimulationSettings(integrator=args.integrator))
+
+
+def run(args) -> int:
+    params = load_parameters(args.params)
+    plan = load_plan(args.plan)
+    simulator = simulator_from_args(args)
+    say = progress_printer(args.quiet)
+
+    def progress(done, total, sine_run, status):
+        say(f"[{done:3d}/{total}] {sine_run.name:22s} {status}")
+
+    start = time.perf_counter()
+    results = simulator.run_plan(params, plan, progress=progress)
+    elapsed = time.perf_counter() - start
+    table = peaks_table(results)
+    with staged_output(args.out) as staging:
+        table.to_csv(staging / "peaks.csv", index=False, float_format="%.6g")
+        traces = staging / "traces"
+        traces.mkdir()
+        for entry in results:
+            if entry.result is not None:
+                entry.result.to_frame().to_csv(
+                    traces / f"{entry.run.name}.csv", index=False, float_format="%.8g"
+                )
+        if not args.no_plots:
+            write_plots(results, staging)
+    ok = int((table["status"] == "ok").sum())
+    say(f"simulated {ok} of {len(table)} runs in {elapsed:.2f} s; outputs in {args.out}")
+    return 0
+
+
+def write_plots(results, out_dir: Path) -> None:
+    """Loop plots (Figs. 12-13) and the force falloff (Fig. 14b) of a simulated plan."""
+    from fdident import plots
+
+    by_key = {(e.run.frequency, e.run.peak_velocity): e.result for e in results if e.result}
+    for velocity in LOOP_VELOCITIES:
+        chosen = {
+            f"{f:g} Hz": by_key[(f, velocity)] for f in LOOP_FREQUENCIES if (f, velocity) in by_key
+        }
+        if chosen:
+            plots.plot_loops(
+                chosen,
+                out_dir / f"loops_v{velocity:g}.png",
+                title=f"Simulated loops, peak velocity {velocity:g} m/s",
+            )
+    plots.plot_falloff(peaks_table(results), out_dir / "falloff.png")

@@ -1,0 +1,18 @@
+"""Shared fixtures: paths found relative to this file, never the working directory."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from fdident.parameters import ParameterSet, load_parameters
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "configs"
+
+
+@pytest.fixture(scope="session")
+def tab1() -> ParameterSet:
+    """Tab. 1 as shipped in configs/paper_tab1.yaml."""
+    return load_parameters(CONFIGS / "paper_tab1.yaml")

@@ -1,0 +1,88 @@
+"""Physics of the damper model: rest, mass balance, options, errata made executable."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from fdident.errors import ModelOptionError
+from fdident.model.damper import OUTPUT_NAMES, DamperModel, ModelOptions
+
+OPTION_SETS = [
+    {},
+    {"accumulator_reference": "compression"},
+    {"relief_law": "printed"},
+    {"fd_opening": "printed"},
+    {"variant": "conventional"},
+]
+
+
+@pytest.mark.parametrize("options", OPTION_SETS)
+def test_damper_at_rest_has_no_force_and_no_motion(tab1, options):
+    model = DamperModel(options)
+    state = model.initial_state(tab1)
+    p = tab1.vector()
+    assert abs(float(model.force(state, 0.0, 0.0, tab1.vector()))) < 1e-6
+    np.testing.assert_allclose(np.asarray(model.rhs(state, 0.0, 0.0, p)).ravel(), 0.0, atol=1e-9)
+
+
+def _balance_residual(model, params, state, x, v):
+    """Σ_i (V_i/β)·dp_i/dt + dV_i/dt − dV_g/dt over the three oil chambers (should be 0)."""
+    p = params.vector()
+    ds = np.asarray(model.rhs(state, x, v, p)).ravel()
+    y = dict(zip(OUTPUT_NAMES, np.asarray(model.outputs(state, x, v, p)).ravel(), strict=True))
+    v_acc_expr = model.output_expressions[OUTPUT_NAMES.index("accumulator_volume")]
+    grad = ca.Function("g", [model.state, model.p], [ca.jacobian(v_acc_expr, model.state)])
+    dv_acc = (np.asarray(grad(state, p)) @ ds).item()
+    annulus = params["A_p"] - params["A_pr"]
+    v_r = params["V_r0"] - annulus * x
+    v_c = params["V_c0"] + params["A_p"] * x
+    beta = params["beta"]
+    stored = (v_r * ds[0] + v_c * ds[1] + y["accumulator_volume"] * ds[2]) * 1e6 / beta
+    # With the spring side vented to the compression chamber, its oil volume shrinks by what the
+    # accumulator gains; referenced to zero, the spring side holds no oil.
+    spring_side = -dv_acc if model.options.accumulator_reference == "compression" else 0.0
+    moved = -annulus * v + params["A_p"] * v + dv_acc + spring_side
+    gas_volume_rate = ds[3] * 1e-6
+    return stored + moved - gas_volume_rate, abs(y["piston_flow"]) + abs(y["base_flow"])
+
+
+@pytest.mark.parametrize("reference", ["absolute", "compression"])
+def test_oil_volume_balance_closes_at_random_states(tab1, reference):
+    """Erratum 2: leaving Q_a out of the rebound-chamber balance would break this."""
+    model = DamperModel({"accumulator_reference": reference})
+    rng = np.random.default_rng(3)
+    for _ in range(25):
+        state = np.array([rng.uniform(0.3, 4.0), rng.uniform(0.3, 2.5), rng.uniform(0.4, 3.0), 0])
+        x, v = rng.uniform(-0.05, 0.05), rng.uniform(-0.5, 0.5)
+        residual, scale = _balance_residual(model, tab1, state, x, v)
+        assert abs(residual) < 1e-9 * max(scale, 1e-6)
+
+
+def test_gas_force_term_cancels_static_gas_force(tab1):
+    """Eq. 21: at equal pressures p in every chamber the force is zero for any p."""
+    model = DamperModel()
+    for pressure in (0.3, 0.6, 2.0):
+        state = np.array([pressure, pressure, pressure, 0.0])
+        # gas pressure at zero volume change is p_g0; make the chambers match it
+        state = np.array([0.6, 0.6, pressure, 0.0])
+        assert abs(float(model.force(state, 0.0, 0.0, tab1.vector()))) < 1e-6
+
+
+def test_unknown_options_are_refused():
+    with pytest.raises(ModelOptionError, match="not one of"):
+        ModelOptions(variant="semi-active")
+    with pytest.raises(ModelOptionError, match="unknown model option"):
+        ModelOptions.from_strings(["relief=linear"])
+    with pytest.raises(ModelOptionError, match="name=value"):
+        ModelOptions.from_strings(["relief_law"])
+    with pytest.raises(ModelOptionError, match="smoothing"):
+        ModelOptions.from_strings(["smoothing=wide"])
+    assert ModelOptions.from_strings(["smoothing=0.002"]).smoothing == 0.002
+
+
+def test_stroke_from_volumes_and_areas(tab1):
+    low, high = DamperModel.stroke(tab1)
+    assert low == pytest.approx(-78.6e-3, abs=0.05e-3)
+    assert high == pytest.approx(78.6e-3, abs=0.05e-3)

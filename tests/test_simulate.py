@@ -1,0 +1,141 @@
+"""Sine and measured-input simulation: steady state, energy, errata, analytic references."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fdident.errors import StrokeError
+from fdident.plan import load_plan
+from fdident.simulate import SimulationSettings, Simulator, peaks_table
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+@pytest.fixture(scope="module")
+def fd() -> Simulator:
+    return Simulator()
+
+
+@pytest.fixture(scope="module")
+def tab3_results(fd, tab1):
+    return fd.run_plan(tab1, load_plan(CONFIGS / "tab3_plan.yaml"))
+
+
+def test_tab3_amplitudes_match_printed_table():
+    plan = load_plan(CONFIGS / "tab3_plan.yaml")
+    printed_row_05 = [79.6, 39.8, 26.5, 19.9, 15.9, 13.3, 11.4, 9.9, 8.8, 8.0, 7.2, 6.6, 6.1, 5.7]
+    derived = [r.amplitude * 1e3 for r in plan.runs if r.peak_velocity == 0.5]
+    np.testing.assert_allclose(derived[:14], printed_row_05, atol=0.051)
+    assert len(plan.runs) == 75
+
+
+def test_every_settled_tab3_run_dissipates_energy(tab3_results):
+    ran = [e for e in tab3_results if e.result is not None]
+    assert len(ran) == 74
+    for entry in ran:
+        r = entry.result
+        energy = np.trapezoid(r.force, r.displacement)  # ∮F dx over the closed cycle [J]
+        assert energy > 0, entry.run.name
+
+
+def test_run_beyond_stroke_is_skipped_with_reason(tab3_results, fd, tab1):
+    skipped = [e for e in tab3_results if e.result is None]
+    assert [(e.run.frequency, e.run.peak_velocity) for e in skipped] == [(1.0, 0.5)]
+    assert "stroke" in skipped[0].status
+    with pytest.raises(StrokeError, match="usable stroke"):
+        fd.run_sine(tab1, 1.0, 0.5)
+    table = peaks_table(tab3_results)
+    assert table["status"].str.startswith("skipped").sum() == 1
+
+
+def test_steady_state_criterion_holds_for_the_returned_cycle(fd, tab1):
+    r = fd.run_sine(tab1, 12.0, 0.15)
+    assert r.cycles >= 2
+    # One more cycle from the returned final state changes the peaks by less than 0.5 N.
+    integrator_p = [*tab1.vector(), 0.15 / (2 * math.pi * 12.0), 12.0]
+    xf = np.asarray(fd._sine_integrator(x0=r.final_state, p=integrator_p)["xf"])
+    force = np.asarray(fd.model.force.map(xf.shape[1])(xf, 0, 0, tab1.vector())).ravel()
+    assert abs(force.max() - r.peak_rebound_force) < 0.5
+    assert abs(-force.min() - r.peak_compression_force) < 0.5
+
+
+# Independent implementation of the corrected model (issue cross-check, MODEL-NOTES table):
+# peaks at 1 Hz for v = 0.05 / 0.15 / 0.25 / 0.35 m/s. (0.50 m/s at 1 Hz exceeds the stroke:
+# see docs/model.md.)
+CROSS_CHECK = [(0.05, 101, 172), (0.15, 900, 401), (0.25, 1278, 465), (0.35, 1421, 530)]
+
+
+@pytest.mark.parametrize(("velocity", "rebound", "compression"), CROSS_CHECK)
+def test_cross_check_against_independent_implementation(fd, tab1, velocity, rebound, compression):
+    r = fd.run_sine(tab1, 1.0, velocity)
+    assert r.peak_rebound_force == pytest.approx(rebound, rel=0.03)
+    assert r.peak_compression_force == pytest.approx(compression, rel=0.03)
+
+
+def test_printed_eq13_force_rises_with_frequency_corrected_falls(tab1):
+    """Erratum 4 made executable (MODEL-NOTES: printed reading 1204 N -> 1635 N at 0.5 m/s)."""
+    printed = Simulator({"fd_opening": "printed"})
+    low, high = (printed.run_sine(tab1, f, 0.5).peak_rebound_force for f in (2.0, 12.0))
+    assert high > low + 300
+    corrected = Simulator()
+    low, high = (corrected.run_sine(tab1, f, 0.15).peak_rebound_force for f in (1.0, 12.0))
+    assert high < low - 30
+
+
+def test_linear_relief_law_reaches_paper_force_printed_saturates(tab1):
+    """Erratum 7: the ~2350 N at 1 m/s implied by the paper needs the linear law."""
+    conventional = {"variant": "conventional"}
+    linear = Simulator(conventional).run_sine(tab1, 12.0, 1.0).peak_rebound_force
+    printed = Simulator({**conventional, "relief_law": "printed"}).run_sine(tab1, 12.0, 1.0)
+    assert linear == pytest.approx(2350, rel=0.03)
+    assert printed.peak_rebound_force < 1400
+
+
+def test_orifice_only_damper_follows_closed_form(tab1):
+    """Relief valves and FD branch removed: quasi-static F(v) from Eq. 7 in both orifices."""
+    params = tab1.replace(g_PVR=0.0, g_PVC=0.0, g_BVR=0.0, g_BVC=0.0)
+    sim = Simulator({"variant": "conventional"})
+    v = 0.05
+    r = sim.run_sine(params, 0.5, v)
+    rho, annulus, rod = params["rho"], params["A_p"] - params["A_pr"], params["A_pr"]
+    piston_dp = rho / 2 * (annulus * v / (params["c_PVO"] * params["A_PVO"])) ** 2
+    intake_dp = rho / 2 * (rod * v / (params["c_BVO"] * params["A_BVO"])) ** 2
+    expected = annulus * piston_dp + rod * intake_dp  # rebound, at peak velocity
+    assert r.peak_rebound_force == pytest.approx(expected, rel=0.01)
+
+
+def test_smoothing_width_converges(tab1):
+    forces = [
+        Simulator({"smoothing": w}).run_sine(tab1, 6.0, 0.05).peak_rebound_force
+        for w in (1e-2, 1e-3, 1e-4)
+    ]
+    assert abs(forces[1] - forces[2]) < abs(forces[0] - forces[1])
+    assert abs(forces[1] - forces[2]) < 0.5
+
+
+def test_cvodes_and_idas_agree(tab1):
+    a = Simulator().run_sine(tab1, 8.0, 0.25)
+    b = Simulator(settings=SimulationSettings(integrator="idas")).run_sine(tab1, 8.0, 0.25)
+    assert a.peak_rebound_force == pytest.approx(b.peak_rebound_force, abs=1.0)
+    assert a.peak_compression_force == pytest.approx(b.peak_compression_force, abs=1.0)
+
+
+def test_measured_sine_record_reproduces_sine_test(fd, tab1):
+    f, v = 6.0, 0.25
+    a = v / (2 * math.pi * f)
+    t = np.arange(0, 3 / f, 1e-3)
+    measured = fd.run_measured(tab1, t, a * np.sin(2 * math.pi * f * t), frequency=f)
+    sine = fd.run_sine(tab1, f, v)
+    # 1 kHz samples hit the peak within cos(pi/167); linear interpolation of x holds v per sample.
+    assert measured.peak_rebound_force == pytest.approx(sine.peak_rebound_force, rel=0.01)
+    assert measured.peak_compression_force == pytest.approx(sine.peak_compression_force, rel=0.01)
+
+
+def test_measured_input_beyond_stroke_is_refused(fd, tab1):
+    t = np.linspace(0, 1, 1001)
+    with pytest.raises(StrokeError):
+        fd.run_measured(tab1, t, 0.08 * np.sin(2 * math.pi * t))
