@@ -74,6 +74,26 @@ class ClippedSignalError(TraceError):
     """A channel shows flat tops at a sensor limit."""
 
 
+class EmptyFileError(TraceError):
+    """A rig file is empty, or holds a header but no data rows."""
+
+
+class EncodingError(TraceError):
+    """A rig file is not UTF-8 text."""
+
+
+class RowError(TraceError):
+    """A data row is malformed: wrong number of fields, or a value that is not a number."""
+
+
+class SignConventionError(TraceError):
+    """Channels disagree in sign (velocity against displacement, force against motion)."""
+
+
+class SignalMismatchError(PlanError):
+    """The displacement signal disagrees with the plan (frequency, amplitude, cycles)."""
+
+
 # Model, simulation and fit -------------------------------------------------------------------
 
 

@@ -1,0 +1,228 @@
+"""PNG plots: relative-error heatmap, force loops, force falloff.
+
+matplotlib is imported inside each function and drawn with the Agg canvas
+(no pyplot, no global state, no display needed). Every figure has a fixed
+pixel size ``size`` [in] x ``dpi``. The loop and falloff plots take the
+measurement as optional, so a simulation alone can be plotted.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+#: Default figure size [in] and resolution [dots per inch].
+SIZE = (10.0, 5.0)
+DPI = 100
+
+
+def _figure(size: tuple[float, float], dpi: int):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=size, dpi=dpi, layout="constrained")
+    FigureCanvasAgg(figure)
+    return figure
+
+
+def _save(figure, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, format="png", dpi=figure.dpi)
+    return path
+
+
+def plot_error_heatmap(
+    table: pd.DataFrame,
+    path: str | Path,
+    *,
+    title: str = "Relative error δ (Eq. 24)",
+    size: tuple[float, float] = SIZE,
+    dpi: int = DPI,
+) -> Path:
+    """Heatmap of δ(f, v) with the value printed in each cell.
+
+    Parameters
+    ----------
+    table
+        The Tab. 4 layout of :func:`fdident.analysis.error_table` (rows peak
+        velocity [m/s], columns frequency [Hz]). The ``"Avg"`` row and column
+        are left out of the cells; the overall mean is printed in the title.
+    path
+        PNG file to write.
+    title
+        Figure title.
+    size, dpi
+        Figure size [in] and resolution [1/in].
+
+    Returns
+    -------
+    Path
+        The PNG written.
+    """
+    inner = table.drop(index="Avg", columns="Avg", errors="ignore")
+    values = inner.to_numpy(dtype=float)
+    figure = _figure(size, dpi)
+    axes = figure.add_subplot()
+    finite = values[np.isfinite(values)]
+    upper = float(finite.max()) if finite.size else 1.0
+    image = axes.imshow(
+        values, origin="lower", aspect="auto", cmap="viridis", vmin=0, vmax=max(upper, 1e-9)
+    )
+    for (row, column), value in np.ndenumerate(values):
+        if np.isfinite(value):
+            dark = value > 0.6 * upper
+            axes.text(
+                column,
+                row,
+                f"{value:.0f}" if abs(value) >= 10 else f"{value:.1f}",
+                ha="center",
+                va="center",
+                fontsize=8,
+                color="black" if dark else "white",
+            )
+    axes.set_xticks(range(values.shape[1]), [f"{f:g}" for f in inner.columns])
+    axes.set_yticks(range(values.shape[0]), [f"{v:g}" for v in inner.index])
+    axes.set_xlabel("frequency f [Hz]")
+    axes.set_ylabel("peak velocity v [m/s]")
+    overall = table.loc["Avg", "Avg"] if "Avg" in table.index and "Avg" in table.columns else None
+    axes.set_title(title if overall is None else f"{title}; mean {float(overall):.1f} %")
+    colour_bar = figure.colorbar(image, ax=axes)
+    colour_bar.set_label("δ [%]")
+    return _save(figure, path)
+
+
+def plot_loops(
+    path: str | Path,
+    model: Mapping[str, Any],
+    measured: Mapping[str, Any] | None = None,
+    *,
+    title: str | None = None,
+    size: tuple[float, float] = SIZE,
+    dpi: int = DPI,
+) -> Path:
+    """Force-velocity and force-displacement loops, model (lines) vs measurement (dots).
+
+    Parameters
+    ----------
+    path
+        PNG file to write.
+    model
+        Label -> series with ``displacement`` [m], ``velocity`` [m/s], ``force``
+        [N] arrays, e.g. :func:`fdident.analysis.last_cycle` of a simulation, or
+        the settled cycle of ``Simulator.run_sine``.
+    measured
+        Optional label -> measured series (same labels get the same colour).
+    title
+        Figure title.
+    size, dpi
+        Figure size [in] and resolution [1/in].
+    """
+    figure = _figure(size, dpi)
+    velocity_axes, displacement_axes = figure.subplots(1, 2)
+    colours = _colours(list(dict.fromkeys([*model, *(measured or {})])))
+    measured_style = {"linestyle": "none", "marker": ".", "markersize": 3}
+    for kind, curves, style in (("measured", measured or {}, measured_style), ("model", model, {})):
+        for label, series in curves.items():
+            for axes, x in (
+                (velocity_axes, np.asarray(series.velocity)),
+                (displacement_axes, 1e3 * np.asarray(series.displacement)),
+            ):
+                axes.plot(x, series.force, color=colours[label], label=f"{label} {kind}", **style)
+    velocity_axes.set_xlabel("velocity v [m/s] (rebound +)")
+    displacement_axes.set_xlabel("displacement x [mm] (rebound +)")
+    for axes in (velocity_axes, displacement_axes):
+        axes.set_ylabel("force F [N] (rebound +)")
+        axes.grid(True, alpha=0.3)
+        axes.axhline(0, color="grey", linewidth=0.5)
+    velocity_axes.legend(fontsize=7, loc="best")
+    if title:
+        figure.suptitle(title)
+    return _save(figure, path)
+
+
+def _colours(labels: list) -> dict:
+    from matplotlib import colormaps
+
+    palette = colormaps["tab10"] if len(labels) <= 10 else colormaps["viridis"]
+    count = max(len(labels) - 1, 1)
+    return {
+        label: palette(index if len(labels) <= 10 else index / count)
+        for index, label in enumerate(labels)
+    }
+
+
+def plot_falloff(
+    path: str | Path,
+    model: pd.DataFrame,
+    measured: pd.DataFrame | None = None,
+    *,
+    title: str = "Force falloff: peak force vs frequency",
+    size: tuple[float, float] = SIZE,
+    dpi: int = DPI,
+    decimals: int = 4,
+) -> Path:
+    """Peak rebound and compression force vs frequency, one line per peak velocity (Fig. 14b).
+
+    Parameters
+    ----------
+    path
+        PNG file to write.
+    model
+        A :func:`fdident.analysis.peak_table` of the model (lines).
+    measured
+        Optional :func:`~fdident.analysis.peak_table` of the measurement (markers).
+    title
+        Figure title.
+    size, dpi
+        Figure size [in] and resolution [1/in].
+    decimals
+        Peak velocities are rounded to this many decimals to group runs.
+    """
+    figure = _figure(size, dpi)
+    rebound_axes, compression_axes = figure.subplots(1, 2, sharex=True)
+    frames = {"model": model, "measured": measured}
+    velocities = sorted(
+        {
+            round(float(v), decimals)
+            for frame in frames.values()
+            if frame is not None
+            for v in frame["peak_velocity [m/s]"]
+        }
+    )
+    colours = _colours(velocities)
+    for kind, frame in frames.items():
+        if frame is None:
+            continue
+        grouped = frame.assign(v=frame["peak_velocity [m/s]"].round(decimals)).groupby("v")
+        for velocity, group in grouped:
+            group = group.sort_values("frequency [Hz]")
+            style = (
+                {"linestyle": "-", "marker": None}
+                if kind == "model"
+                else {"linestyle": "none", "marker": "o", "markersize": 4}
+            )
+            for axes, column in (
+                (rebound_axes, "rebound [N]"),
+                (compression_axes, "compression [N]"),
+            ):
+                axes.plot(
+                    group["frequency [Hz]"],
+                    group[column],
+                    color=colours[velocity],
+                    label=f"{velocity:g} m/s {kind}",
+                    **style,
+                )
+    rebound_axes.set_title("rebound (max force)")
+    compression_axes.set_title("compression (|min force|)")
+    for axes in (rebound_axes, compression_axes):
+        axes.set_xlabel("frequency f [Hz]")
+        axes.set_ylabel("peak force [N]")
+        axes.grid(True, alpha=0.3)
+    rebound_axes.legend(fontsize=7, loc="best")
+    figure.suptitle(title)
+    return _save(figure, path)

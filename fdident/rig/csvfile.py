@@ -1,0 +1,254 @@
+"""Low-level CSV parsing shared by the rig readers.
+
+A rig CSV is UTF-8 text with one header row of cells ``name [unit]`` (the
+loose dialect also accepts ``name (unit)``), then data rows. This module turns
+a file into a :class:`Table` (header cells and text rows with their line
+numbers) and converts columns to SI with :mod:`fdident.units`; it raises the
+named errors of :mod:`fdident.errors` with the file, line and column.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fdident.errors import (
+    EmptyFileError,
+    EncodingError,
+    MissingColumnError,
+    RowError,
+    TraceError,
+    UnitError,
+)
+from fdident.units import parse_unit
+
+_HEADER_CELL = re.compile(r"^(?P<name>[^\[\]()]*?)\s*(?:[\[(](?P<unit>[^\[\]()]*)[\])])?$")
+
+
+@dataclass(frozen=True)
+class ColumnSpec:
+    """How one canonical column is found and converted.
+
+    Attributes
+    ----------
+    aliases
+        Source names accepted for it (compared case-insensitively).
+    si_unit
+        SI unit the values are converted to (``None``: a text column).
+    required
+        Whether a file must have it.
+    """
+
+    aliases: tuple[str, ...]
+    si_unit: str | None
+    required: bool = True
+
+
+@dataclass(frozen=True)
+class HeaderCell:
+    """One header cell, split into its name and unit (``None`` if no brackets)."""
+
+    text: str
+    name: str
+    unit: str | None
+
+
+@dataclass(frozen=True)
+class Table:
+    """A parsed CSV file: header cells and data rows (as text) with their line numbers."""
+
+    path: Path
+    header: tuple[HeaderCell, ...]
+    rows: tuple[tuple[str, ...], ...]
+    lines: tuple[int, ...]
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+
+def read_text(path: str | Path) -> str:
+    """Read a file as UTF-8 text.
+
+    Raises
+    ------
+    TraceError
+        If the file does not exist.
+    EmptyFileError
+        If it has no bytes or only whitespace.
+    EncodingError
+        If it is not UTF-8, naming the line and byte of the first bad byte.
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise TraceError("file not found", file=path) from None
+    except IsADirectoryError:
+        raise TraceError("is a directory, not a file", file=path) from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise EncodingError(
+            f"not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); "
+            "save the file as UTF-8",
+            file=path,
+            location=f"line {line}",
+        ) from None
+    if not text.strip():
+        raise EmptyFileError("file is empty", file=path)
+    return text
+
+
+def split_header_cell(text: str) -> HeaderCell:
+    """Split ``"force [kN]"`` into name ``"force"`` and unit ``"kN"``."""
+    clean = text.strip()
+    match = _HEADER_CELL.match(clean)
+    if match is None:
+        return HeaderCell(clean, clean.lower(), None)
+    unit = match["unit"]
+    return HeaderCell(clean, match["name"].strip().lower(), None if unit is None else unit.strip())
+
+
+def read_table(path: str | Path) -> Table:
+    """Parse a CSV file into a :class:`Table`; blank lines are skipped.
+
+    Raises
+    ------
+    EmptyFileError
+        Empty file, or a header without data rows.
+    RowError
+        A row with a different number of fields than the header (e.g. a
+        truncated last line), naming its line.
+    """
+    path = Path(path)
+    text = read_text(path)
+    reader = csv.reader(io.StringIO(text))
+    header: tuple[HeaderCell, ...] | None = None
+    rows: list[tuple[str, ...]] = []
+    lines: list[int] = []
+    for record in reader:
+        if not record or all(not cell.strip() for cell in record):
+            continue
+        if header is None:
+            header = tuple(split_header_cell(cell) for cell in record)
+            continue
+        if len(record) != len(header):
+            raise RowError(
+                f"{len(record)} fields where the header has {len(header)} "
+                "(truncated or malformed line)",
+                file=path,
+                location=f"line {reader.line_num}",
+            )
+        rows.append(tuple(cell.strip() for cell in record))
+        lines.append(reader.line_num)
+    if header is None:  # pragma: no cover - read_text already rejects blank files
+        raise EmptyFileError("file is empty", file=path)
+    if not rows:
+        raise EmptyFileError("header only, no data rows", file=path)
+    return Table(path, header, tuple(rows), tuple(lines))
+
+
+def locate_columns(table: Table, columns: Mapping[str, ColumnSpec]) -> dict[str, int]:
+    """Find each canonical column's index in the table header.
+
+    Raises
+    ------
+    MissingColumnError
+        A required column is absent (the message lists what the header has).
+    TraceError
+        A column appears twice.
+    """
+    found: dict[str, int] = {}
+    for canonical, spec in columns.items():
+        aliases = {alias.lower() for alias in spec.aliases}
+        matches = [i for i, cell in enumerate(table.header) if cell.name in aliases]
+        if len(matches) > 1:
+            cells = [table.header[i].text for i in matches]
+            raise TraceError(
+                f"column {canonical!r} appears {len(matches)} times: {cells}",
+                file=table.path,
+                location="header",
+            )
+        if matches:
+            found[canonical] = matches[0]
+        elif spec.required:
+            have = [cell.text for cell in table.header]
+            raise MissingColumnError(
+                f"missing column {canonical!r} (accepted names {list(spec.aliases)}); "
+                f"the header has {have}",
+                file=table.path,
+                location="header",
+            )
+    return found
+
+
+def ignored_columns(table: Table, index: Mapping[str, int]) -> list[str]:
+    """Header cells not among the located columns ``index``."""
+    known = set(index.values())
+    return [cell.text for i, cell in enumerate(table.header) if i not in known]
+
+
+def column_factor(table: Table, index: int, si_unit: str) -> float:
+    """The factor that converts a column's values to ``si_unit``.
+
+    Raises
+    ------
+    UnitError
+        If the header cell has no unit, an unknown unit, or a unit of another
+        dimension, naming the column.
+    """
+    cell = table.header[index]
+    where = f"column {cell.text!r}"
+    if cell.unit is None or cell.unit == "":
+        raise UnitError(
+            f"no unit given; write it in brackets, e.g. '{cell.name} [{si_unit}]'",
+            file=table.path,
+            location=where,
+        )
+    try:
+        unit, target = parse_unit(cell.unit), parse_unit(si_unit)
+    except UnitError as exc:
+        raise UnitError(exc.message, file=table.path, location=where) from None
+    if not unit.compatible(target):
+        raise UnitError(
+            f"unit {cell.unit!r} is not compatible with {si_unit!r}",
+            file=table.path,
+            location=where,
+        )
+    return unit.factor / target.factor
+
+
+def numeric_column(table: Table, index: int, si_unit: str | None = None) -> np.ndarray:
+    """A column as float64, converted to ``si_unit`` if given.
+
+    ``nan``/``inf`` text parses (and is caught later by validation with its
+    line); anything else that is not a number raises :class:`RowError`.
+    """
+    factor = 1.0 if si_unit is None else column_factor(table, index, si_unit)
+    cells = [row[index] for row in table.rows]
+    try:
+        values = np.array(cells, dtype=float)
+    except ValueError:
+        for cell, line in zip(cells, table.lines, strict=True):
+            try:
+                float(cell)
+            except ValueError:
+                raise RowError(
+                    f"value {cell!r} is not a number",
+                    file=table.path,
+                    location=f"line {line}, column {table.header[index].text!r}",
+                ) from None
+        raise  # pragma: no cover - one of the cells must have failed
+    return values * factor if factor != 1.0 else values
+
+
+def text_column(table: Table, index: int) -> list[str]:
+    """A column as stripped strings."""
+    return [row[index] for row in table.rows]

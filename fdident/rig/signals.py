@@ -1,0 +1,171 @@
+"""Signal helpers shared by validation and analysis: derivative, cycles, frequency, amplitude.
+
+Pure functions on numpy arrays (SI units).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Savitzky-Golay derivative: polynomial order and the window as a fraction of the period.
+DERIVATIVE_POLYORDER = 3
+DERIVATIVE_WINDOW_PERIODS = 1.0 / 20.0
+DERIVATIVE_MIN_WINDOW = 5
+
+#: Hysteresis of the cycle detector, as a fraction of the signal's half range.
+CROSSING_HYSTERESIS = 0.3
+
+
+def derivative_window(sample_time: float, frequency: float) -> int:
+    """Savitzky-Golay window [samples]: the odd number nearest 1/20 of the period, >= 5.
+
+    Parameters
+    ----------
+    sample_time
+        Sampling interval [s].
+    frequency
+        Excitation frequency [Hz].
+    """
+    samples = int(round(DERIVATIVE_WINDOW_PERIODS / (frequency * sample_time)))
+    samples = max(samples, DERIVATIVE_MIN_WINDOW)
+    return samples if samples % 2 == 1 else samples + 1
+
+
+def derive_velocity(time: np.ndarray, displacement: np.ndarray, frequency: float) -> np.ndarray:
+    """Velocity [m/s] from displacement [m] by a Savitzky-Golay derivative.
+
+    A cubic (``polyorder=3``) least-squares fit over a window of
+    :func:`derivative_window` samples (1/20 of the period, at least 5), ``mode="interp"``
+    at the ends. On a sine this is exact to better than 0.1 % and does not lag.
+
+    Parameters
+    ----------
+    time
+        Uniformly sampled times [s].
+    displacement
+        Displacement [m].
+    frequency
+        Excitation frequency [Hz], which sets the window.
+    """
+    from scipy.signal import savgol_filter
+
+    sample_time = float(np.median(np.diff(time)))
+    window = min(derivative_window(sample_time, frequency), len(displacement) // 2 * 2 - 1)
+    polyorder = min(DERIVATIVE_POLYORDER, window - 1)
+    return savgol_filter(displacement, window, polyorder, deriv=1, delta=sample_time, mode="interp")
+
+
+def moving_centre(signal: np.ndarray, samples: int) -> np.ndarray:
+    """Centred moving average over ``samples`` samples (the local mean).
+
+    Within half a window of either end, the mean of the first (last) full
+    window is held, so the ends are not biased by padding.
+    """
+    samples = max(1, min(int(samples), len(signal)))
+    valid = np.convolve(signal, np.ones(samples) / samples, mode="valid")
+    before = samples // 2
+    return np.pad(valid, (before, len(signal) - len(valid) - before), mode="edge")
+
+
+def zero_crossings(time: np.ndarray, signal: np.ndarray, hysteresis: float) -> np.ndarray:
+    """Times [s] where ``signal`` crosses zero, with a Schmitt-trigger hysteresis.
+
+    A crossing counts only when the signal goes from below ``-hysteresis`` to
+    above ``+hysteresis`` (or back); its time is the linear interpolation of the
+    last sign change in between. Crossings alternate in direction; noise at rest
+    gives none.
+    """
+    crossings: list[float] = []
+    state = 0  # -1 low, +1 high, 0 not yet known
+    last_zero = float("nan")
+    for index in range(1, len(signal)):
+        previous, current = signal[index - 1], signal[index]
+        if (previous < 0) != (current < 0):
+            fraction = -previous / (current - previous)
+            last_zero = time[index - 1] + fraction * (time[index] - time[index - 1])
+        side = 1 if current > hysteresis else -1 if current < -hysteresis else 0
+        if side and side != state:
+            if state:
+                crossings.append(last_zero)
+            state = side
+    return np.array(crossings)
+
+
+@dataclass(frozen=True)
+class CycleEstimate:
+    """What the displacement signal shows.
+
+    Attributes
+    ----------
+    cycles
+        Number of full cycles found (from zero crossing to the next but one).
+    frequency
+        Mean frequency over the half cycles between the first and last zero
+        crossing [Hz] (NaN if fewer than one full cycle).
+    amplitude
+        Median over the cycles of half the peak-to-peak displacement after
+        removing the local centre (moving average over one plan period) [m]
+        (NaN if fewer than one).
+    start, end
+        Time of the first and last zero crossing [s].
+    """
+
+    cycles: int
+    frequency: float
+    amplitude: float
+    start: float
+    end: float
+
+
+def estimate_cycles(time: np.ndarray, displacement: np.ndarray, frequency: float) -> CycleEstimate:
+    """Count cycles and estimate frequency and amplitude of a (near-)sine displacement.
+
+    The local centre (moving average over one plan period) is removed so that
+    drift does not hide crossings; crossings use a hysteresis of 30 % of the
+    half range (1st to 99th percentile), so a rest period and sensor noise do
+    not count. Rest periods, drift and non-sine motion (flat spots near
+    reversal) are tolerated.
+
+    Parameters
+    ----------
+    time
+        Sample times [s].
+    displacement
+        Displacement [m].
+    frequency
+        Expected (plan) frequency [Hz]: only sets the centring window.
+    """
+    sample_time = float(np.median(np.diff(time)))
+    window = int(round(1.0 / (frequency * sample_time)))
+    centred = displacement - moving_centre(displacement, window)
+    low, high = np.percentile(centred, [1, 99])
+    hysteresis = CROSSING_HYSTERESIS * (high - low) / 2
+    crossings = zero_crossings(time, centred, hysteresis) if high > low else np.array([])
+    half_cycles = max(len(crossings) - 1, 0)
+    if half_cycles < 2:
+        return CycleEstimate(0, float("nan"), float("nan"), float("nan"), float("nan"))
+    start, end = float(crossings[0]), float(crossings[-1])
+    halves = []
+    for begin, finish in zip(crossings[:-2], crossings[2:], strict=True):
+        cycle = centred[(time >= begin) & (time <= finish)]
+        halves.append((cycle.max() - cycle.min()) / 2)
+    frequency = half_cycles / 2 / (end - start)
+    return CycleEstimate(half_cycles // 2, frequency, float(np.median(halves)), start, end)
+
+
+def last_cycle_slice(time: np.ndarray, frequency: float) -> slice:
+    """Index slice of the last full period ``[t_end - 1/f, t_end]`` of a time series.
+
+    Parameters
+    ----------
+    time
+        Sample times [s], increasing.
+    frequency
+        Excitation frequency [Hz].
+    """
+    period = 1.0 / frequency
+    tolerance = 1e-9 * max(abs(time[-1]), period)
+    first = int(np.searchsorted(time, time[-1] - period - tolerance, side="left"))
+    return slice(first, len(time))

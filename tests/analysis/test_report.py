@@ -1,0 +1,118 @@
+"""The heatmap report and the ``fdident heatmap`` command, with a fake simulator injected."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import pandas as pd
+import pytest
+
+from fdident.analysis.report import REPORT_FILES, heatmap_report
+from fdident.cli import main
+from fdident.commands.heatmap import parse_options
+from fdident.errors import ConfigError
+from fdident.parameters import ParameterSet, save_parameters
+from fdident.rig import read_measurements
+
+DATA = Path(__file__).parents[1] / "data"
+GOOD = DATA / "good" / "minimal"
+
+
+def fake_simulation(run, gain=0.8):
+    return SimpleNamespace(
+        time=run.time, displacement=run.displacement, velocity=run.velocity, force=gain * run.force
+    )
+
+
+def test_heatmap_report_writes_every_file(tmp_path):
+    traces = read_measurements(GOOD)
+    report = heatmap_report(traces, ParameterSet.default(), tmp_path / "out", fake_simulation)
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(REPORT_FILES)
+    errors = pd.read_csv(tmp_path / "out" / "errors.csv")
+    assert errors.loc[0, "delta_rebound [%]"] == pytest.approx(20.0, rel=1e-4)
+    assert errors.loc[0, "delta_compression [%]"] == pytest.approx(20.0, rel=1e-4)
+    assert report.rebound_table.loc["Avg", "Avg"] == pytest.approx(20.0, rel=1e-4)
+    assert "δ rebound" in (tmp_path / "out" / "report.md").read_text()
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]  # staging folder removed
+
+
+def test_failed_simulation_writes_nothing(tmp_path):
+    def failing(run):
+        raise ConfigError("simulator broke")
+
+    with pytest.raises(ConfigError):
+        heatmap_report(read_measurements(GOOD), ParameterSet.default(), tmp_path / "out", failing)
+    assert list(tmp_path.iterdir()) == []
+
+
+class FakeSimulator:
+    """Stands in for fdident.simulate.Simulator (same constructor and run_measured)."""
+
+    options_seen: list = []
+
+    def __init__(self, options=None, settings=None):
+        FakeSimulator.options_seen.append(options)
+
+    def run_measured(self, params, time, displacement, frequency=None):
+        return SimpleNamespace(
+            time=time, displacement=displacement, velocity=0 * time + 1, force=0 * time + 1
+        )
+
+
+def test_cli_heatmap(tmp_path, monkeypatch, capsys):
+    import fdident.simulate
+
+    monkeypatch.setattr(fdident.simulate, "Simulator", FakeSimulator)
+    params = save_parameters(ParameterSet.default(), tmp_path / "p.yaml")
+    code = main(
+        [
+            "heatmap",
+            str(GOOD),
+            "--params",
+            str(params),
+            "--out",
+            str(tmp_path / "o"),
+            "--option",
+            "variant=fd",
+            "--option",
+            "smoothing=1e-3",
+        ]
+    )
+    assert code == 0
+    assert FakeSimulator.options_seen[-1] == {"variant": "fd", "smoothing": 1e-3}
+    assert sorted(p.name for p in (tmp_path / "o").iterdir()) == sorted(REPORT_FILES)
+    assert "1 runs" in capsys.readouterr().out
+
+
+def test_cli_heatmap_validation_error_is_one_line_and_writes_nothing(tmp_path, capsys):
+    params = save_parameters(ParameterSet.default(), tmp_path / "p.yaml")
+    bad = DATA / "bad" / "plan_frequency_doubled"
+    code = main(["heatmap", str(bad), "--params", str(params), "--out", str(tmp_path / "o")])
+    error = capsys.readouterr().err
+    assert code == 2
+    assert error.count("\n") == 1 and "plan frequency 4 Hz" in error
+    assert not (tmp_path / "o").exists()
+
+
+def test_parse_options():
+    assert parse_options(["a=1", "b=fd", "c=true"]) == {"a": 1, "b": "fd", "c": True}
+    with pytest.raises(ConfigError, match="name=value"):
+        parse_options(["novalue"])
+    with pytest.raises(ConfigError, match="twice"):
+        parse_options(["a=1", "a=2"])
+
+
+def test_heatmap_report_with_the_real_simulator(tmp_path):
+    simulate = pytest.importorskip("fdident.simulate")
+    params = ParameterSet.default()
+    simulator = simulate.Simulator(settings=simulate.SimulationSettings())
+    report = heatmap_report(
+        read_measurements(GOOD),
+        params,
+        tmp_path / "out",
+        lambda run: simulator.run_measured(params, run.time, run.displacement, run.frequency),
+    )
+    simulated = report.errors.loc[0, "simulated_rebound [N]"]
+    assert 0 < simulated < 5000  # a damper force, rebound positive
+    assert report.errors.loc[0, "simulated_energy [J]"] > 0  # passive: dissipates

@@ -1,0 +1,1 @@
+sign_convention: tension-positive

@@ -1,0 +1,2 @@
+force: damping
+gas_force: {value: 100, unit: N}

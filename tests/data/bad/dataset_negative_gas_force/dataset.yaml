@@ -1,0 +1,2 @@
+force: raw
+gas_force: -120

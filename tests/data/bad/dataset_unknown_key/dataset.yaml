@@ -1,0 +1,2 @@
+sign_convention: rebound-positive
+sign_conventoin: compression-positive

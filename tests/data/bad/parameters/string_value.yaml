@@ -1,0 +1,2 @@
+parameters:
+  A_p: {value: 'large', unit: mm^2}

@@ -1,0 +1,1 @@
+stroke: {value: 5, unit: mm}
