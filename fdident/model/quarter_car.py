@@ -20,14 +20,19 @@ Eqs. 22–23 are printed with positive-feedback springs, which is unstable
   negative (the tyre would pull the wheel down: lift-off); ``tyre="unilateral"`` sets
   F_t = max(0, F_static + k_t (x0 − z2)), so a lifted wheel flies free. Either way the
   run reports the fraction of time the linear law is negative (lift-off fraction).
-- End stops (bump and rebound): smooth linear springs of stiffness k_stop engaging at a
-  clearance inside the damper's usable stroke (default 10 mm inside, 2000 N/mm), so that
-  a rough road loads the stops instead of driving the chamber volumes negative::
+- End stops (bump and rebound): smooth progressive springs engaging at a clearance c
+  inside the damper's usable stroke (default 20 mm inside, k_stop = 2000 N/mm, h = 9), so
+  that a rough road loads the stops instead of driving the chamber volumes negative::
 
-      F_stop = k_stop·[ramp(x − x_rebound) − ramp(x_bump − x)],  ramp(y) = (y + √(y² + w²))/2
+      F_stop = S(ramp(x − x_rebound)) − S(ramp(x_bump − x)),  S(δ) = k_stop·δ·(1 + h·(δ/c)²)
 
-  with w the smoothing width (default 0.5 mm). The result reports the fraction of time
-  the travel was beyond either clearance and beyond the stroke itself.
+  with :func:`fdident.model.smooth.ramp` of width w (default 0.5 mm): exactly zero before
+  contact, so the stops add no stiffness in normal travel (a hyperbolic ramp
+  (y + √(y² + w²))/2 added 0.5 % to k_s 58 mm away from contact). A linear 2000 N/mm
+  stop 10 mm deep stores only 100 J, far less than the E–F road at 30 m/s brings; the
+  progressive stop stores k_stop·c²·(1/2 + h/4) = 2.0 kJ before the end of the stroke.
+  The result reports the fraction of time the travel was beyond either clearance and
+  beyond the stroke itself.
 
 The damper is pluggable: any object with ``n_states``, CasADi Functions ``rhs`` and
 ``force`` of (state, displacement, velocity, p), ``initial_state(params)`` and
@@ -51,6 +56,7 @@ import casadi as ca
 import numpy as np
 
 from fdident.errors import ConfigError, FdidentError, SimulationError
+from fdident.model.smooth import ramp
 from fdident.parameters import NAMES, ParameterSet, read_yaml_mapping
 from fdident.units import to_si
 
@@ -95,9 +101,7 @@ class LinearDamper:
         p = ca.SX.sym("p", len(NAMES))
         args, names = [state, displacement, velocity, p], ["state", "x", "v", "p"]
         self.rhs = ca.Function("linear_rhs", args, [ca.SX(0, 1)], names, ["dstate"])
-        self.force = ca.Function(
-            "linear_force", args, [self.damping * velocity], names, ["force"]
-        )
+        self.force = ca.Function("linear_force", args, [self.damping * velocity], names, ["force"])
 
     def initial_state(self, params: ParameterSet) -> np.ndarray:
         """No states: an empty array."""
@@ -109,6 +113,14 @@ class LinearDamper:
 
 
 # Configuration -------------------------------------------------------------------------------
+
+
+def _check_positive(settings, section: str) -> None:
+    """Raise :class:`ConfigError` naming the first field of a dataclass that is not > 0."""
+    for field in fields(settings):
+        value = getattr(settings, field.name)
+        if not (np.isfinite(value) and value > 0):
+            raise ConfigError(f"{section}.{field.name} must be positive, got {value}")
 
 
 @dataclass(frozen=True)
@@ -137,10 +149,7 @@ class QuarterCarParameters:
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` unless every value is finite and positive."""
-        for field in fields(self):
-            value = getattr(self, field.name)
-            if not (np.isfinite(value) and value > 0):
-                raise ConfigError(f"{field.name} must be positive, got {value}")
+        _check_positive(self, "quarter_car")
 
     @property
     def static_tyre_load(self) -> float:
@@ -159,19 +168,21 @@ class EndStops:
     stiffness
         Stop stiffness k_stop beyond that point [N/m].
     smoothing
-        Width w of the smooth ramp [m]; the stop force at the contact point is k_stop·w/2.
+        Width w of the smooth ramp [m]: the stop force is 0 at contact and k_stop·(δ − w/2)
+        (before hardening) once δ ≥ w deep.
+    hardening
+        Progression h [-]: at depth δ the stop gives k_stop·δ·(1 + h·(δ/clearance)²), so
+        (1 + h)·k_stop·clearance at the end of the stroke (polyurethane stops stiffen).
     """
 
-    clearance: float = 0.010
+    clearance: float = 0.020
     stiffness: float = 2e6
     smoothing: float = 0.0005
+    hardening: float = 9.0
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` for non-positive values."""
-        for field in fields(self):
-            value = getattr(self, field.name)
-            if not (np.isfinite(value) and value > 0):
-                raise ConfigError(f"end_stops.{field.name} must be positive, got {value}")
+        _check_positive(self, "end_stops")
 
 
 @dataclass(frozen=True)
@@ -227,7 +238,7 @@ _VEHICLE_KEYS = {
     "spring_stiffness": "N/m",
     "gravity": "m/s^2",
 }
-_STOP_KEYS = {"clearance": "m", "stiffness": "N/m", "smoothing": "m"}
+_STOP_KEYS = {"clearance": "m", "stiffness": "N/m", "smoothing": "m", "hardening": "-"}
 _SOLVER_KEYS = {"relative_tolerance", "absolute_tolerance", "max_steps"}
 _TOP_KEYS = {"description", "source", "quarter_car", "end_stops", "tyre", "solver"}
 
@@ -243,7 +254,9 @@ def _quantities(section: Any, allowed: dict[str, str], name: str, path: Path) ->
         where = f"key '{name}.{key}'"
         if key not in allowed:
             raise ConfigError(
-                f"unknown key {key!r} (expected one of {sorted(allowed)})", file=path, location=where
+                f"unknown key {key!r} (expected one of {sorted(allowed)})",
+                file=path,
+                location=where,
             )
         if not isinstance(entry, dict) or set(entry) - {"value", "unit", "note"}:
             raise ConfigError("entry must be {value: ..., unit: ...}", file=path, location=where)
@@ -376,11 +389,6 @@ class QuarterCarResult:
         return float(np.mean((travel < self.stroke[0]) | (travel > self.stroke[1])))
 
 
-def smooth_ramp(value, width):
-    """(y + √(y² + w²))/2: a smooth max(y, 0) whose error is at most w/2 [unit of y]."""
-    return 0.5 * (value + ca.sqrt(value**2 + width**2))
-
-
 class QuarterCar:
     """A quarter car with a pluggable damper, integrated by CVODES.
 
@@ -406,6 +414,8 @@ class QuarterCar:
         "bump_stop_limit",
         "rebound_stop_limit",
         "stop_smoothing",
+        "stop_clearance",
+        "stop_hardening",
     )
 
     def __init__(self, damper: Damper, config: QuarterCarConfig | None = None):
@@ -427,7 +437,13 @@ class QuarterCar:
         tau = time - road[0]
         elevation = road[1] + tau * (road[2] + tau * (road[3] + tau * road[4]))
         derivative, _ = self._equations(x, elevation, car, damper_p)
-        self._dae = {"x": x, "t": time, "u": road, "p": ca.vertcat(car, damper_p), "ode": derivative}
+        self._dae = {
+            "x": x,
+            "t": time,
+            "u": road,
+            "p": ca.vertcat(car, damper_p),
+            "ode": derivative,
+        }
         road_sample = ca.SX.sym("x0")
         _, outputs = self._equations(x, road_sample, car, damper_p)
         self._outputs = ca.Function(
@@ -435,17 +451,18 @@ class QuarterCar:
         )
 
     def _equations(self, x, elevation, car, damper_p):
-        mb, mw, ks, kt, static_load, k_stop, bump_limit, rebound_limit, w_stop = (
-            car[i] for i in range(len(self.CAR_PARAMETERS))
-        )
+        (mb, mw, ks, kt, static_load, k_stop, bump_limit, rebound_limit, w_stop, clearance,
+         hardening) = (car[i] for i in range(len(self.CAR_PARAMETERS)))  # fmt: skip
         z1, z2, v1, v2 = x[0], x[1], x[2], x[3]
         damper_state = x[4:]
         extension, extension_velocity = z1 - z2, v1 - v2
         damper_force = self.damper.force(damper_state, extension, extension_velocity, damper_p)
         damper_rate = self.damper.rhs(damper_state, extension, extension_velocity, damper_p)
-        stop_force = k_stop * (
-            smooth_ramp(extension - rebound_limit, w_stop)
-            - smooth_ramp(bump_limit - extension, w_stop)
+        rebound_depth = ramp(extension - rebound_limit, w_stop)
+        bump_depth = ramp(bump_limit - extension, w_stop)
+        stop_force = k_stop * (  # progressive: (1 + h) k_stop at the end of the stroke
+            rebound_depth * (1 + hardening * (rebound_depth / clearance) ** 2)
+            - bump_depth * (1 + hardening * (bump_depth / clearance) ** 2)
         )
         suspension_force = damper_force + stop_force  # rebound (tension) positive
         linear_tyre = static_load + kt * (elevation - z2)
@@ -481,6 +498,8 @@ class QuarterCar:
             x_min + stops.clearance,
             x_max - stops.clearance,
             stops.smoothing,
+            stops.clearance,
+            stops.hardening,
         ]
 
     def integrator(self, count: int, step: float) -> ca.Function:
@@ -632,3 +651,65 @@ def _check_grid(t: np.ndarray, y: np.ndarray, d: np.ndarray) -> float:
     if not (np.all(np.isfinite(y)) and np.all(np.isfinite(d))):
         raise ConfigError("road elevation and velocity must be finite")
     return step
+
+
+# Closed forms (linear damper) ----------------------------------------------------------------
+
+
+def linear_frequency_response(
+    frequency, vehicle: QuarterCarParameters, damping: float
+) -> dict[str, np.ndarray]:
+    """Closed-form steady-state response of the linear quarter car to a sine road.
+
+    From the corrected Eqs. 22–23 with F_d = c_s (ż1 − ż2), in the Laplace domain:
+    (M_b s² + c s + k_s) Z1 = (c s + k_s) Z2 and
+    (M_w s² + c s + k_s + k_t) Z2 = (c s + k_s) Z1 + k_t X0.
+
+    Parameters
+    ----------
+    frequency
+        Road excitation frequencies [Hz].
+    vehicle
+        Masses and stiffnesses.
+    damping
+        c_s [N·s/m].
+
+    Returns
+    -------
+    dict
+        Complex ratios to the road amplitude X0: ``body_displacement`` Z1/X0 [-],
+        ``wheel_displacement`` Z2/X0 [-], ``body_acceleration`` [1/s²] and
+        ``dynamic_tyre_force`` k_t (X0 − Z2)/X0 [N/m].
+    """
+    s = 2j * np.pi * np.asarray(frequency, dtype=float)
+    mb, mw = vehicle.body_mass, vehicle.wheel_mass
+    ks, kt = vehicle.spring_stiffness, vehicle.tyre_stiffness
+    coupling = damping * s + ks
+    body_impedance = mb * s**2 + coupling
+    wheel_impedance = mw * s**2 + coupling + kt
+    body = kt * coupling / (wheel_impedance * body_impedance - coupling**2)
+    wheel = body * body_impedance / coupling
+    return {
+        "body_displacement": body,
+        "wheel_displacement": wheel,
+        "body_acceleration": s**2 * body,
+        "dynamic_tyre_force": kt * (1.0 - wheel),
+    }
+
+
+def single_dof_transmissibility(frequency_ratio, damping_ratio) -> np.ndarray:
+    """Displacement transmissibility |H(jω)| of a base-excited 1-DOF oscillator (Fig. 1).
+
+    |H| = √[(1 + (2ζr)²) / ((1 − r²)² + (2ζr)²)] with r = ω/ω0; at r = √2 every ζ gives
+    |H| = 1 (the invariant point of Sec. 1).
+
+    Parameters
+    ----------
+    frequency_ratio
+        r = ω/ω0 [-].
+    damping_ratio
+        ζ [-].
+    """
+    r = np.asarray(frequency_ratio, dtype=float)
+    two_zeta_r = 2.0 * np.asarray(damping_ratio, dtype=float) * r
+    return np.sqrt((1.0 + two_zeta_r**2) / ((1.0 - r**2) ** 2 + two_zeta_r**2))

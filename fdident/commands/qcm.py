@@ -1,0 +1,104 @@
+"""``fdident qcm``: quarter-car ride study, FD against conventional damper (Sec. 3.2)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from fdident.errors import ConfigError
+from fdident.outputs import progress_printer, staged_output
+from fdident.parameters import load_parameters
+
+#: Default study settings and quarter car, relative to the repository root.
+_CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+
+
+def add_parser(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "qcm",
+        help="quarter-car ride study: ISO 8608 roads, FD vs conventional damper",
+        description=(
+            "Drive the Tab. 2 quarter car over seeded ISO 8608 road profiles with the FD and "
+            "the conventional damper, for every road x speed x seed, and write qcm.csv (one row "
+            "per case with all metrics and Eq. 26/28 reductions), summary.md (mean and spread "
+            "over seeds: the Fig. 16 table), a Fig. 15 time-history plot and Fig. 16 bar charts."
+        ),
+    )
+    parser.add_argument("--params", required=True, type=Path, help="damper parameter YAML")
+    parser.add_argument("--roads", help="ISO 8608 classes or boundaries, e.g. A-B,C-D,E-F")
+    parser.add_argument("--speeds", help="vehicle speeds [m/s], e.g. 10,20,30")
+    parser.add_argument("--seeds", help="road seeds, e.g. 0-4 or 0,3,7")
+    parser.add_argument("--distance", type=float, help="distance driven per case [m]")
+    parser.add_argument("--out", required=True, type=Path, help="output folder")
+    parser.add_argument(
+        "--qcm", type=Path, default=_CONFIGS / "qcm_tab2.yaml", help="quarter-car YAML (Tab. 2)"
+    )
+    parser.add_argument(
+        "--config",
+        type=Path,
+        default=_CONFIGS / "qcm_study.yaml",
+        help="study settings YAML (defaults for everything the flags do not set)",
+    )
+    parser.add_argument("--workers", type=int, default=2, help="local worker processes")
+    parser.add_argument("--scheduler", help="Dask scheduler address (runs on that cluster)")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    parser.set_defaults(run=run)
+
+
+def study_inputs(args: argparse.Namespace):
+    """Read and check every input before anything runs or is written."""
+    from fdident.model.quarter_car import load_quarter_car
+    from fdident.ride_study import (
+        load_study_settings,
+        parse_roads,
+        parse_seeds,
+        parse_speeds,
+        settings_with,
+    )
+
+    settings = load_study_settings(args.config)
+    if args.distance is not None and not args.distance > 0:
+        raise ConfigError(
+            f"distance must be positive, got {args.distance} m", location="--distance"
+        )
+    if args.workers < 1:
+        raise ConfigError(f"workers must be >= 1, got {args.workers}", location="--workers")
+    settings = settings_with(
+        settings,
+        roads=None if args.roads is None else parse_roads(args.roads),
+        speeds=None if args.speeds is None else parse_speeds(args.speeds),
+        seeds=None if args.seeds is None else parse_seeds(args.seeds),
+        distance=args.distance,
+    )
+    return load_parameters(args.params), settings, load_quarter_car(args.qcm)
+
+
+def run(args: argparse.Namespace) -> int:
+    from fdident.ride_study import run_study, write_study
+
+    params, settings, quarter_car = study_inputs(args)
+    say = progress_printer(args.quiet)
+
+    def progress(done, total, case, row):
+        say(
+            f"[{done}/{total}] {case.label}: RMS z̈1 {row['body_acceleration_rms']:.3f} m/s², "
+            f"RMS ΔF_t {row['dynamic_tyre_force_rms']:.0f} N, "
+            f"end stops {100 * row['end_stop_fraction']:.1f} % of time ({row['wall_time']:.1f} s)"
+        )
+
+    result = run_study(
+        params,
+        settings,
+        quarter_car,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=progress,
+    )
+    with staged_output(args.out) as staging:
+        written = write_study(
+            result, staging, str(args.params), str(args.qcm), plots=not args.no_plots
+        )
+    names = ", ".join(path.name for path in written)
+    say(f"wrote {names} to {args.out} in {result.wall_time:.1f} s")
+    return 0

@@ -1,0 +1,158 @@
+"""Ride metrics, ISO 2631-1 W_k, the study orchestrator, its CLI and parallel runs."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.signal import sosfreqz
+
+from fdident.cli import main
+from fdident.errors import ConfigError
+from fdident.ride import reduction, rms, run_metrics, wk_filter_sos, wk_gain
+from fdident.ride_study import (
+    StudySettings,
+    load_study_settings,
+    parse_roads,
+    parse_seeds,
+    parse_speeds,
+    run_study,
+)
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+# ISO 2631-1 Table 3, W_k: frequency [Hz] -> weight [-].
+WK_TABLE = {0.5: 0.418, 1.0: 0.482, 4.0: 0.967, 6.3: 1.054, 16.0: 0.769}
+
+
+def test_wk_matches_the_tabulated_weights():
+    frequencies = np.array(list(WK_TABLE))
+    table = np.array(list(WK_TABLE.values()))
+    np.testing.assert_allclose(wk_gain(frequencies), table, rtol=0.02)
+    _, response = sosfreqz(wk_filter_sos(1000.0), worN=frequencies, fs=1000.0)
+    np.testing.assert_allclose(np.abs(response), table, rtol=0.02)
+
+
+def test_rms_and_reduction_factor():
+    time = np.arange(10001) / 1000.0
+    assert rms(2.0 * np.sin(2 * np.pi * 5 * time), time) == pytest.approx(np.sqrt(2), rel=1e-4)
+    assert reduction(0.9, 1.0) == pytest.approx(10.0)  # Eq. 26: FD smaller -> positive
+    assert reduction(1.1, 1.0) == pytest.approx(-10.0)
+
+
+def test_run_metrics_fractions_and_dynamic_tyre_force():
+    time = np.arange(1000) / 1000.0
+    tyre = np.full(time.size, 7000.0)
+    tyre[:100] = -5.0  # 10 % lifted
+    travel = np.zeros(time.size)
+    travel[:50] = 0.07  # 5 % beyond a 0.06 m clearance, none beyond the 0.08 m stroke
+    metrics = run_metrics(
+        time, np.zeros(time.size), tyre, 7000.0, travel, stop_clearance=0.06, stroke=0.08
+    )
+    assert metrics["lift_off_fraction"] == pytest.approx(0.1)
+    assert metrics["end_stop_fraction"] == pytest.approx(0.05)
+    assert metrics["over_stroke_fraction"] == 0.0
+    assert metrics["dynamic_tyre_force_rms"] == pytest.approx(np.sqrt(0.1) * 7005, rel=1e-2)
+    assert metrics["tyre_force_rms"] > metrics["dynamic_tyre_force_rms"]
+
+
+def test_argument_parsers():
+    assert parse_seeds("0-4") == (0, 1, 2, 3, 4)
+    assert parse_seeds("1,3-4") == (1, 3, 4)
+    assert parse_roads("a-b, C–D") == ("A-B", "C-D")
+    assert parse_speeds("10,20.5") == (10.0, 20.5)
+    for parser, text in ((parse_seeds, "4-1"), (parse_seeds, "x"), (parse_roads, "C-E")):
+        with pytest.raises(ConfigError):
+            parser(text)
+    with pytest.raises(ConfigError, match="positive"):
+        parse_speeds("10,-5")
+
+
+def test_study_file_loads():
+    settings = load_study_settings(CONFIGS / "qcm_study.yaml")
+    assert settings.roads == ("A-B", "C-D", "E-F")
+    assert settings.speeds == (10.0, 20.0, 30.0)
+    assert settings.distance == 300.0
+
+
+@pytest.mark.parametrize(
+    "flags",
+    [
+        ["--roads", "C-Q"],
+        ["--speeds", "-10"],
+        ["--seeds", "3-1"],
+        ["--seeds", "a-b"],
+        ["--distance", "-5"],
+    ],
+)
+def test_cli_rejects_bad_arguments_without_output(tmp_path, capsys, flags):
+    out = tmp_path / "study"
+    code = main(["qcm", "--params", str(CONFIGS / "paper_tab1.yaml"), "--out", str(out), *flags])
+    assert code == 2
+    message = capsys.readouterr().err.strip()
+    assert message.startswith("fdident qcm: error:") and "\n" not in message
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []
+
+
+SMALL = StudySettings(roads=("C-D",), speeds=(20.0,), seeds=(0, 1), distance=15.0)
+
+
+@pytest.fixture(scope="module")
+def serial_study(tab1):
+    return run_study(tab1, SMALL, workers=1)
+
+
+def _values(result):
+    """The numeric columns (everything after road, speed and seed)."""
+    return result.table.iloc[:, 3:].to_numpy(dtype=float)
+
+
+def test_cli_small_study_writes_every_output(tmp_path, capsys):
+    out = tmp_path / "study"
+    params = str(CONFIGS / "paper_tab1.yaml")
+    flags = ["--roads", "C-D", "--speeds", "20", "--seeds", "0", "--distance", "10"]
+    assert main(["qcm", "--params", params, "--out", str(out), "--workers", "1", *flags]) == 0
+    names = sorted(path.name for path in out.iterdir())
+    assert names == ["fig15_time_history.png", "fig16_rms.png", "qcm.csv", "summary.md"]
+    assert "[2/2]" in capsys.readouterr().err
+    assert "δ RMS z̈1 (Eq. 26) [%]" in (out / "summary.md").read_text(encoding="utf-8")
+
+
+def test_study_pairs_dampers_and_keeps_the_history_case(serial_study):
+    table = serial_study.table
+    assert len(table) == 2  # one row per road x speed x seed
+    assert set(serial_study.histories) == {"fd", "conventional"}
+    expected = 100 * (
+        1
+        - table["fd_body_acceleration_rms [m/s^2]"]
+        / table["conventional_body_acceleration_rms [m/s^2]"]
+    )
+    np.testing.assert_allclose(table["delta_body_acceleration_rms [%]"], expected)
+    assert len(serial_study.summary) == 1
+
+
+def test_process_pool_equals_serial(tab1, serial_study):
+    pooled = run_study(tab1, SMALL, workers=2)
+    np.testing.assert_array_equal(_values(pooled), _values(serial_study))
+
+
+def test_dask_cluster_equals_serial(tab1, serial_study):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        on_dask = run_study(tab1, SMALL, scheduler=cluster.scheduler_address)
+    np.testing.assert_array_equal(_values(on_dask), _values(serial_study))
+
+
+def test_import_fdident_stays_light():
+    code = (
+        "import sys, fdident, fdident.ride, fdident.roads, fdident.ride_study, fdident.parallel;"
+        "bad = [m for m in ('matplotlib', 'h5py', 'dask', 'distributed') if m in sys.modules];"
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
+    completed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert completed.returncode == 0, completed.stdout + completed.stderr
