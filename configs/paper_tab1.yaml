@@ -45,4 +45,4 @@ parameters:
   p_FD_crack: {value: 0.7, unit: MPa}
   p_max: {value: 0.25, unit: MPa}
   # Added by fdident (not in Tab. 1)
-  V_a0: {value: 1.0, unit: cm^3}
+  V_a0: {value: 10.0, unit: cm^3}

@@ -119,7 +119,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     _p("p_FD_crack", "p_FD-crack", _P, "MPa", 0.7, 0, 20, "FD-valve spring pre-tension Δp"),
     _p("p_max", "p_max", _P, "MPa", 0.25, 1e-3, 20, "FD pilot Δp from cracking to full opening"),
     # Added by fdident, not in Tab. 1 (docs/model.md)
-    _p("V_a0", "V_a0", _V, "cm^3", 1.0, 1e-3, 100,
+    _p("V_a0", "V_a0", _V, "cm^3", 10.0, 1e-3, 100,
        "accumulator dead volume while its piston sits on the preload stop", required=False),
 )
 # fmt: on

@@ -87,6 +87,7 @@ class SimulationResult:
     gas_pressure: np.ndarray  # [Pa]
     fd_opening: np.ndarray  # [-]
     final_state: np.ndarray = field(repr=False)
+    states: np.ndarray | None = field(default=None, repr=False)  # (n_states, N), scaled
     frequency: float | None = None  # [Hz]
     cycles: int = 0  # cycles simulated to reach steady state (sine tests)
     settled: bool = True
@@ -118,6 +119,26 @@ class SimulationResult:
         return pd.DataFrame(
             {col: getattr(self, name) * scale for col, (name, scale) in self.COLUMNS.items()}
         )
+
+
+def filter_displacement(time: np.ndarray, x: np.ndarray, cutoff: float | None) -> np.ndarray:
+    """Zero-phase low-pass of a measured displacement before it drives the model.
+
+    4th-order Butterworth applied forwards and backwards (``scipy.signal.sosfiltfilt``), so
+    no phase lag; the cutoff [Hz] is capped at 0.4× the sampling rate. ``None`` or 0 returns
+    ``x`` unchanged. Sensor noise differentiated at the sampling rate would otherwise be a
+    real, large velocity input to the stiff hydraulic model.
+    """
+    if not cutoff:
+        return x
+    from scipy.signal import butter, sosfiltfilt
+
+    rate = 1.0 / float(np.median(np.diff(time)))
+    cutoff = min(float(cutoff), 0.4 * rate)
+    sos = butter(4, cutoff, btype="low", fs=rate, output="sos")
+    # Odd extension over ten cutoff periods keeps the record's ends free of start-up transients.
+    padlen = min(x.size - 1, int(10 * rate / cutoff))
+    return sosfiltfilt(sos, x, padtype="odd", padlen=padlen) if x.size > 27 else x
 
 
 class Simulator:
@@ -232,7 +253,9 @@ class Simulator:
                 f"(peak change {np.abs(peaks - previous).max():.2f} N)"
             )
         time = (cycle - 1 + tau) / run.frequency
-        return self._result(time, x, v, y, state, frequency=run.frequency, cycles=cycle)
+        return self._result(
+            time, x, v, y, state, frequency=run.frequency, cycles=cycle, states=states
+        )
 
     def run_plan(self, params: ParameterSet, plan: TestPlan, progress=None) -> list[PlanRun]:
         """Every run of a plan; runs beyond the stroke are returned as skipped with the reason."""
@@ -256,6 +279,7 @@ class Simulator:
         displacement: np.ndarray,
         frequency: float | None = None,
         initial_state: np.ndarray | None = None,
+        input_cutoff: float | None = None,
     ) -> SimulationResult:
         """Simulate a measured displacement record x(t) [s, m].
 
@@ -263,9 +287,10 @@ class Simulator:
         constant over each sample interval. If ``frequency`` [Hz] is given, the first
         cycle of the record is repeated until the peak forces settle (periodic
         pre-roll), so the record starts from the periodic state rather than from rest.
+        ``input_cutoff`` [Hz] low-passes the displacement first (:func:`filter_displacement`).
         """
         time = np.asarray(time, dtype=float)
-        x = np.asarray(displacement, dtype=float)
+        x = filter_displacement(time, np.asarray(displacement, dtype=float), input_cutoff)
         if time.ndim != 1 or time.shape != x.shape or time.size < 2:
             raise SimulationError("time and displacement must be 1-D arrays of equal length >= 2")
         dt = np.diff(time)
@@ -280,7 +305,7 @@ class Simulator:
         states = np.hstack([state[:, None], self._integrate_samples(state, inputs, p)])
         v = np.gradient(x, time)
         y = self.model.evaluate_outputs(states, x, v, p)
-        return self._result(time, x, v, y, states[:, -1], frequency=frequency)
+        return self._result(time, x, v, y, states[:, -1], frequency=frequency, states=states)
 
     def _integrate_samples(self, state, inputs, p) -> np.ndarray:
         """States after each sample interval, (n_states, n_intervals)."""

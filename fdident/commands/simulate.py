@@ -93,6 +93,7 @@ def run(args) -> int:
 def write_plots(results, out_dir: Path) -> None:
     """Loop plots (Figs. 12-13) and the force falloff (Fig. 14b) of a simulated plan."""
     from fdident import plots
+    from fdident.analysis.metrics import peak_table
 
     by_key = {(e.run.frequency, e.run.peak_velocity): e.result for e in results if e.result}
     for velocity in LOOP_VELOCITIES:
@@ -101,8 +102,9 @@ def write_plots(results, out_dir: Path) -> None:
         }
         if chosen:
             plots.plot_loops(
-                chosen,
                 out_dir / f"loops_v{velocity:g}.png",
+                chosen,
                 title=f"Simulated loops, peak velocity {velocity:g} m/s",
             )
-    plots.plot_falloff(peaks_table(results), out_dir / "falloff.png")
+    falloff = peak_table((f, v, result) for (f, v), result in by_key.items())
+    plots.plot_falloff(out_dir / "falloff.png", falloff, title="Simulated force falloff")

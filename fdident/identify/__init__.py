@@ -1,0 +1,11 @@
+"""Parameter identification: multiple-shooting least squares solved by IPOPT.
+
+``fit(traces, start, free, settings)`` is the orchestrator; the pieces are the
+parameter scaling (:mod:`.scaling`), the NLP (:mod:`.problem`), the covariance
+and identifiability analysis (:mod:`.uncertainty`) and the result with its YAML
+and report (:mod:`.result`).
+"""
+
+from fdident.identify.fit import FitSettings, fit
+
+__all__ = ["FitSettings", "fit"]
