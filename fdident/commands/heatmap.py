@@ -13,42 +13,14 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
 
-import yaml
-
+from fdident.commands.common import (
+    add_model_arguments,
+    measured_run_simulator,
+    simulator_from_args,
+    stroke_amplitude,
+)
 from fdident.errors import ConfigError
-
-
-def _scalar(text: str) -> Any:
-    """``"3"`` -> 3, ``"1e-3"`` -> 0.001, ``"true"`` -> True, anything else stays text."""
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    value = yaml.safe_load(text) if text else text
-    return value if isinstance(value, bool) else text
-
-
-def parse_options(items: list[str] | None) -> dict[str, Any]:
-    """Turn ``["variant=fd", "smoothing=1e-3"]`` into a mapping of int, float, bool or text.
-
-    Raises
-    ------
-    ConfigError
-        For an item without ``=`` or a name given twice.
-    """
-    options: dict[str, Any] = {}
-    for item in items or []:
-        name, sep, text = item.partition("=")
-        name = name.strip()
-        if not sep or not name:
-            raise ConfigError(f"option {item!r} is not of the form name=value", location="--option")
-        if name in options:
-            raise ConfigError(f"option {name!r} given twice", location="--option")
-        options[name] = _scalar(text.strip())
-    return options
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -62,19 +34,16 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "--params", type=Path, required=True, metavar="FITTED.yaml", help="parameter set"
     )
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    parser.add_argument(
-        "--option",
-        action="append",
-        default=[],
-        metavar="name=value",
-        help="model option (repeatable), e.g. --option variant=fd",
-    )
+    add_model_arguments(parser)
     parser.add_argument(
         "--stroke",
         type=float,
         default=None,
         metavar="M",
-        help="usable displacement amplitude about mid-stroke [m]; runs beyond it are rejected",
+        help=(
+            "usable displacement amplitude about mid-stroke [m]; runs beyond it are rejected "
+            "(default: from the parameter set's chamber volumes and areas)"
+        ),
     )
     parser.add_argument(
         "--loops",
@@ -91,23 +60,17 @@ def run(args: argparse.Namespace) -> int:
     from fdident.analysis.report import heatmap_report
     from fdident.parameters import load_parameters
     from fdident.rig import read_measurements
-    from fdident.simulate import SimulationSettings, Simulator
 
-    options = parse_options(args.option)
-    traces = read_measurements(args.measurements, stroke=args.stroke)
     params = load_parameters(args.params)
+    simulator = simulator_from_args(args)
+    stroke = args.stroke if args.stroke is not None else stroke_amplitude(params)
+    traces = read_measurements(args.measurements, stroke=stroke)
     for name in args.loops or []:
         if name not in traces.names:
             raise ConfigError(
                 f"unknown run {name!r}; runs are {list(traces.names)}", location="--loops"
             )
-    simulator = Simulator(options=options or None, settings=SimulationSettings())
-
-    def simulate_run(measured_run):
-        return simulator.run_measured(
-            params, measured_run.time, measured_run.displacement, frequency=measured_run.frequency
-        )
-
+    simulate_run = measured_run_simulator(simulator, params)
     report = heatmap_report(traces, params, args.out, simulate_run, loop_runs=args.loops)
     for warning in traces.warnings:
         print(f"warning: {warning}")

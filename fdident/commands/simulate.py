@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-import argparse
 import time
 from pathlib import Path
 
-from fdident.model.damper import ModelOptions
+from fdident.commands.common import add_model_arguments, simulator_from_args
 from fdident.outputs import progress_printer, staged_output
 from fdident.parameters import load_parameters
 from fdident.plan import load_plan
-from fdident.simulate import SimulationSettings, Simulator, peaks_table
+from fdident.simulate import peaks_table
 
 #: Runs shown in the loop plots (paper Figs. 12-13): frequencies [Hz] x peak velocities [m/s].
 LOOP_FREQUENCIES = (1.0, 6.0, 12.0)
@@ -36,29 +35,6 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
     parser.set_defaults(run=run)
-
-
-def add_model_arguments(parser: argparse.ArgumentParser) -> None:
-    """The model-option and integrator flags shared by every simulating command."""
-    parser.add_argument(
-        "--option",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help=(
-            "model option (repeatable): variant=fd|conventional, relief_law=linear|printed, "
-            "accumulator_reference=absolute|compression, fd_opening=corrected|printed, "
-            "fd_area=linear|quadratic, smoothing=<width in MPa>"
-        ),
-    )
-    parser.add_argument(
-        "--integrator", choices=("cvodes", "idas"), default="cvodes", help="SUNDIALS integrator"
-    )
-
-
-def simulator_from_args(args) -> Simulator:
-    options = ModelOptions.from_strings(args.option)
-    return Simulator(options, SimulationSettings(integrator=args.integrator))
 
 
 def run(args) -> int:

@@ -6,7 +6,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from fdident.commands.simulate import add_model_arguments, simulator_from_args
+from fdident.commands.common import add_model_arguments, simulator_from_args
 from fdident.outputs import progress_printer
 from fdident.parameters import load_parameters
 from fdident.plan import load_plan

@@ -46,8 +46,12 @@ class ParameterScaling:
         out = []
         for i, (kind, p0, s) in enumerate(zip(self.kinds, self.start, self.scales, strict=True)):
             t = theta[i]
-            out.append(p0 * (ca.exp(t) if isinstance(t, ca.MX | ca.SX) else math.exp(t))
-                       if kind == "log" else p0 + s * t)  # fmt: skip
+            if isinstance(t, ca.MX | ca.SX):
+                out.append(p0 * ca.exp(t) if kind == "log" else p0 + s * t)
+            else:  # numbers: clip the rounding of exp(ln(bound / p0)) back onto the bound
+                spec = SPECS[self.names[i]]
+                value = p0 * math.exp(t) if kind == "log" else p0 + s * t
+                out.append(min(max(value, spec.lower), spec.upper))
         return out
 
     def to_theta(self, values) -> np.ndarray:

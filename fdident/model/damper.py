@@ -133,9 +133,12 @@ class ModelOptions:
         values = {}
         for pair in pairs or []:
             name, sep, value = pair.partition("=")
-            if not sep or not name.strip():
+            name = name.strip()
+            if not sep or not name:
                 raise ModelOptionError(f"option {pair!r} is not of the form name=value")
-            values[name.strip()] = value.strip()
+            if name in values:
+                raise ModelOptionError(f"option {name!r} given twice")
+            values[name] = value.strip()
         return cls.from_mapping(values)
 
     def as_dict(self) -> dict:

@@ -10,8 +10,8 @@ import pytest
 
 from fdident.analysis.report import REPORT_FILES, heatmap_report
 from fdident.cli import main
-from fdident.commands.heatmap import parse_options
 from fdident.errors import ConfigError
+from fdident.model.damper import ModelOptions
 from fdident.parameters import ParameterSet, save_parameters
 from fdident.rig import read_measurements
 
@@ -54,16 +54,16 @@ class FakeSimulator:
     def __init__(self, options=None, settings=None):
         FakeSimulator.options_seen.append(options)
 
-    def run_measured(self, params, time, displacement, frequency=None):
+    def run_measured(self, params, time, displacement, frequency=None, input_cutoff=None):
         return SimpleNamespace(
             time=time, displacement=displacement, velocity=0 * time + 1, force=0 * time + 1
         )
 
 
 def test_cli_heatmap(tmp_path, monkeypatch, capsys):
-    import fdident.simulate
+    import fdident.commands.common
 
-    monkeypatch.setattr(fdident.simulate, "Simulator", FakeSimulator)
+    monkeypatch.setattr(fdident.commands.common, "Simulator", FakeSimulator)
     params = save_parameters(ParameterSet.default(), tmp_path / "p.yaml")
     code = main(
         [
@@ -80,7 +80,7 @@ def test_cli_heatmap(tmp_path, monkeypatch, capsys):
         ]
     )
     assert code == 0
-    assert FakeSimulator.options_seen[-1] == {"variant": "fd", "smoothing": 1e-3}
+    assert FakeSimulator.options_seen[-1] == ModelOptions(variant="fd", smoothing=1e-3)
     assert sorted(p.name for p in (tmp_path / "o").iterdir()) == sorted(REPORT_FILES)
     assert "1 runs" in capsys.readouterr().out
 
@@ -93,14 +93,6 @@ def test_cli_heatmap_validation_error_is_one_line_and_writes_nothing(tmp_path, c
     assert code == 2
     assert error.count("\n") == 1 and "plan frequency 4 Hz" in error
     assert not (tmp_path / "o").exists()
-
-
-def test_parse_options():
-    assert parse_options(["a=1", "b=fd", "c=true"]) == {"a": 1, "b": "fd", "c": True}
-    with pytest.raises(ConfigError, match="name=value"):
-        parse_options(["novalue"])
-    with pytest.raises(ConfigError, match="twice"):
-        parse_options(["a=1", "a=2"])
 
 
 def test_heatmap_report_with_the_real_simulator(tmp_path):

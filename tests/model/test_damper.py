@@ -77,6 +77,8 @@ def test_unknown_options_are_refused():
         ModelOptions.from_strings(["relief=linear"])
     with pytest.raises(ModelOptionError, match="name=value"):
         ModelOptions.from_strings(["relief_law"])
+    with pytest.raises(ModelOptionError, match="twice"):
+        ModelOptions.from_strings(["variant=fd", "variant=conventional"])
     with pytest.raises(ModelOptionError, match="smoothing"):
         ModelOptions.from_strings(["smoothing=wide"])
     assert ModelOptions.from_strings(["smoothing=0.002"]).smoothing == 0.002

@@ -1,0 +1,53 @@
+"""Flags and helpers shared by the commands that simulate."""
+
+from __future__ import annotations
+
+import argparse
+
+from fdident.model.damper import ModelOptions, stroke_limits
+from fdident.parameters import ParameterSet
+from fdident.simulate import SimulationSettings, Simulator
+
+#: Zero-phase low-pass applied to measured displacement before it drives the model [Hz].
+DEFAULT_INPUT_CUTOFF = 100.0
+
+
+def add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """The model-option and integrator flags of every simulating command."""
+    parser.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help=(
+            "model option (repeatable): variant=fd|conventional, relief_law=linear|printed, "
+            "accumulator_reference=absolute|compression, fd_opening=corrected|printed, "
+            "fd_area=linear|quadratic, smoothing=<width in MPa>"
+        ),
+    )
+    parser.add_argument(
+        "--integrator", choices=("cvodes", "idas"), default="cvodes", help="SUNDIALS integrator"
+    )
+
+
+def simulator_from_args(args) -> Simulator:
+    options = ModelOptions.from_strings(args.option)
+    return Simulator(options, SimulationSettings(integrator=args.integrator))
+
+
+def measured_run_simulator(simulator: Simulator, params: ParameterSet,
+                           input_cutoff: float = DEFAULT_INPUT_CUTOFF):  # fmt: skip
+    """``simulate_run(run)`` through the run's measured displacement, with periodic pre-roll."""
+
+    def simulate_run(run):
+        return simulator.run_measured(
+            params, run.time, run.displacement, frequency=run.frequency, input_cutoff=input_cutoff
+        )
+
+    return simulate_run
+
+
+def stroke_amplitude(params: ParameterSet) -> float:
+    """The smaller of the two stroke limits [m] (readers reject runs beyond it)."""
+    low, high = stroke_limits(params)
+    return min(-low, high)

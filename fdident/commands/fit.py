@@ -1,0 +1,105 @@
+"""``fdident fit``: identify parameters from a folder of rig traces."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from fdident.commands.common import measured_run_simulator, stroke_amplitude
+from fdident.model.damper import ModelOptions
+from fdident.outputs import progress_printer, staged_output
+
+
+def add_parser(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "fit",
+        help="fit damper parameters to rig traces (multiple shooting, IPOPT)",
+        description=(
+            "Fit the free parameters to every run of a canonical rig data folder at once: "
+            "multiple-shooting least squares through the measured displacement, solved by "
+            "IPOPT (lifted Gauss-Newton). Writes fitted.yaml (a valid --params file, with "
+            "standard errors, 95 %% CIs and correlations), fit_report.md, the fitted traces, "
+            "IPOPT's log and the relative-error heatmap report. A fit that does not converge "
+            "exits with code 1 and writes no fitted.yaml unless --force."
+        ),
+    )
+    parser.add_argument("measurements", type=Path, metavar="MEASUREMENTS_DIR")
+    parser.add_argument("--params", required=True, type=Path, help="start parameter YAML")
+    parser.add_argument(
+        "--free", required=True, help="comma-separated free parameters, e.g. g_PVR,A_CO"
+    )
+    parser.add_argument("--config", type=Path, help="fit settings YAML (configs/fit.yaml)")
+    parser.add_argument("--out", required=True, type=Path, help="output folder")
+    parser.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="model option (repeatable), overrides model_options of --config",
+    )
+    parser.add_argument(
+        "--force", action="store_true", help="write fitted.yaml even if not converged"
+    )
+    parser.add_argument("--no-heatmap", action="store_true", help="skip the heatmap report")
+    parser.add_argument("--quiet", action="store_true", help="no per-iteration progress")
+    parser.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from fdident.analysis.report import heatmap_report
+    from fdident.identify.fit import FitSettings, check_free, fit
+    from fdident.parameters import load_parameters
+    from fdident.rig import read_measurements
+    from fdident.simulate import Simulator
+
+    start = load_parameters(args.params)
+    free = check_free([name.strip() for name in args.free.split(",") if name.strip()])
+    settings = FitSettings.load(args.config) if args.config else FitSettings()
+    if args.option:
+        overrides = ModelOptions.from_strings(args.option).as_dict()
+        defaults = ModelOptions().as_dict()
+        changed = {k: v for k, v in overrides.items() if v != defaults[k]}
+        settings.model_options = {**settings.model_options, **changed}
+    settings.validate()
+    traces = read_measurements(args.measurements, stroke=stroke_amplitude(start))
+    say = progress_printer(args.quiet)
+    for warning in traces.warnings:
+        say(f"warning: {warning}")
+    say(f"fitting {len(free)} parameters to {len(traces)} runs ({', '.join(free)})")
+    say(f"{'iter':>5} {'cost':>12} {'constr. viol.':>14} {'step':>10}")
+
+    def progress(iteration, cost, violation, step):
+        say(f"{iteration:5d} {cost:12.6g} {violation:14.3g} {step:10.3g}")
+
+    with staged_output(args.out) as staging:
+        result = fit(traces, start, free, settings, progress=progress,
+                     log_file=staging / "ipopt.log")  # fmt: skip
+        (staging / "fit_report.md").write_text(result.report(), encoding="utf-8")
+        fitted_dir = staging / "fitted_traces"
+        fitted_dir.mkdir()
+        for name, frame in result.fitted_traces.items():
+            frame.to_csv(fitted_dir / f"{name}.csv", index=False, float_format="%.8g")
+        if result.success or args.force:
+            result.write_yaml(staging / "fitted.yaml", traces.data_hash(), force=args.force)
+            if not args.no_heatmap:
+                simulator = Simulator(settings.model_options)
+                simulate_run = measured_run_simulator(
+                    simulator, result.parameters, settings.input_cutoff
+                )
+                heatmap_report(traces, result.parameters, staging / "heatmap", simulate_run)
+    for warning in result.warnings:
+        say(f"identifiability: {warning}")
+    if not result.success:
+        print(
+            f"fdident fit: IPOPT did not converge ({result.status}, {result.iterations} "
+            f"iterations); "
+            + ("fitted.yaml written with converged: false" if args.force else "no fitted.yaml")
+            + f"; see {args.out / 'ipopt.log'}",
+            file=sys.stderr,
+        )
+        return 1
+    say(
+        f"converged ({result.status}) in {result.iterations} iterations, {result.wall_time:.1f} s;"
+        f" cost {result.initial_cost:.4g} -> {result.final_cost:.4g}; outputs in {args.out}"
+    )
+    return 0
