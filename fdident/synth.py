@@ -50,7 +50,7 @@ def synthesize(
         raise ConfigError("cycles must be >= 1 and the sample rate positive")
     simulator = simulator or Simulator()
     rng = np.random.default_rng(seed)
-    runs, skipped = [], []
+    runs, skipped, offsets = [], [], {}
     for index, sine in enumerate(plan.runs):
         t = np.arange(0.0, cycles / sine.frequency + 0.5 / sample_rate, 1.0 / sample_rate)
         x = sine.amplitude * np.sin(2 * math.pi * sine.frequency * t)
@@ -60,7 +60,8 @@ def synthesize(
             skipped.append(sine.name)
             continue
         force = result.force + rng.normal(0.0, noise * np.max(np.abs(result.force)), t.size)
-        force += rng.uniform(-force_offset, force_offset) if force_offset else 0.0
+        offsets[sine.name] = float(rng.uniform(-force_offset, force_offset)) if force_offset else 0.0
+        force += offsets[sine.name]
         x_measured = x + rng.normal(0.0, displacement_noise, t.size)
         runs.append(
             Run(
@@ -77,7 +78,7 @@ def synthesize(
         )
         if progress is not None:
             progress(index + 1, len(plan.runs), sine.name)
-    metadata = {"synthetic": True, "seed": seed, "noise": noise}
+    metadata = {"synthetic": True, "seed": seed, "noise": noise, "force_offsets": offsets}
     return Traces(tuple(runs), name=plan.name, metadata=metadata), skipped
 
 

@@ -1,0 +1,89 @@
+"""``make demo``: the whole chain on the bundled data, through the CLI.
+
+1. simulate Tab. 1 over the Tab. 3 plan;
+2. fit the bundled (synthetic) example set from a start 30 % off;
+3. heatmap of the example set with the fitted parameters;
+4. quarter-car study of the fitted damper, FD vs conventional, on a small road set.
+
+Run as ``python -m fdident.demo --out out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from fdident.cli import main as cli
+from fdident.parameters import load_parameters, save_parameters
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "measurements" / "example-fd-damper"
+TRUTH = ROOT / "configs" / "paper_fig9_fit.yaml"  # the example set's generating parameters
+FREE = ("g_PVR", "p_PVR_crack", "A_PVO", "A_CO", "A_FDmax", "p_max")
+
+
+def _step(title: str, argv: list[str]) -> None:
+    print(f"\n=== {title}\n$ fdident {' '.join(argv)}", flush=True)
+    start = time.perf_counter()
+    code = cli(argv)
+    if code != 0:
+        sys.exit(f"demo step failed with exit code {code}: {title}")
+    print(f"--- {title}: {time.perf_counter() - start:.1f} s", flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=ROOT / "out", help="output folder")
+    args = parser.parse_args(argv)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    configs = ROOT / "configs"
+
+    _step("1. simulate Tab. 1 over the Tab. 3 plan", [
+        "simulate", "--params", str(configs / "paper_tab1.yaml"),
+        "--plan", str(configs / "tab3_plan.yaml"), "--out", str(out / "simulate"), "--quiet",
+    ])  # fmt: skip
+
+    truth = load_parameters(TRUTH)
+    start = truth.replace(**{k: truth[k] * (0.7 if i % 2 else 1.3) for i, k in enumerate(FREE)})
+    start_file = save_parameters(start, out / "fit_start.yaml", header=(
+        f"# Start of the demo fit: {TRUTH.name} with {', '.join(FREE)} 30 % off.\n"))  # fmt: skip
+    _step("2. fit the example set (synthetic) from 30 % off", [
+        "fit", str(EXAMPLE), "--params", str(start_file), "--free", ",".join(FREE),
+        "--config", str(configs / "fit.yaml"), "--out", str(out / "fit"), "--quiet",
+    ])  # fmt: skip
+
+    fitted = out / "fit" / "fitted.yaml"
+    _step("3. heatmap of the example set with the fitted parameters", [
+        "heatmap", str(EXAMPLE), "--params", str(fitted), "--out", str(out / "heatmap"),
+    ])  # fmt: skip
+
+    _step("4. quarter-car study of the fitted damper (FD vs conventional)", [
+        "qcm", "--params", str(fitted), "--roads", "A-B,C-D", "--speeds", "20",
+        "--seeds", "0", "--distance", "200", "--out", str(out / "qcm"), "--quiet",
+    ])  # fmt: skip
+
+    fitted_params = load_parameters(fitted)
+    print("\nfitted vs generating parameters of the example set:")
+    for name in FREE:
+        error = 100 * (fitted_params[name] / truth[name] - 1)
+        print(
+            f"  {name:12s} start {start[name]:.4g}  fitted {fitted_params[name]:.4g}  "
+            f"truth {truth[name]:.4g}  ({error:+.1f} %)"
+        )
+    print(f"\ndemo finished in {time.perf_counter() - started:.0f} s; outputs in {out}/:")
+    for path in sorted(out.rglob("*")):
+        if (
+            path.is_file()
+            and path.suffix in (".yaml", ".md", ".png", ".csv")
+            and "traces" not in path.parts
+        ):
+            print(f"  {path.relative_to(out)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,3 @@
+sign_convention: rebound-positive
+force: damping
+synthetic: true

@@ -1,0 +1,157 @@
+"""Identification: sensitivities, synthetic-truth recovery, offsets, bounds, CLI paths."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+import yaml
+
+from fdident.cli import main
+from fdident.errors import ConvergenceError, FitError
+from fdident.identify import FitSettings, fit
+from fdident.identify.problem import ShootingProblem
+from fdident.parameters import SPECS, load_parameters, save_parameters
+from fdident.plan import TestPlan
+from fdident.rig import write_measurements
+from fdident.simulate import Simulator
+from fdident.synth import readme_text, synthesize
+
+
+def off_start(truth, free, factor=0.3):
+    """Start each free parameter 30 % off (alternately up and down); refuses a start at truth."""
+    start = truth.replace(
+        **{k: truth[k] * (1 + factor if i % 2 else 1 - factor) for i, k in enumerate(free)}
+    )
+    for k in free:
+        if abs(start[k] / truth[k] - 1) < 0.25:
+            raise AssertionError(f"start of {k} is not away from the truth")
+    return start
+
+
+def test_sensitivities_match_finite_differences(small_traces, fd_truth):
+    free = ["g_PVR", "A_CO", "p_FD_crack"]
+    problem = ShootingProblem(list(small_traces), fd_truth, free, FitSettings())
+    sim = Simulator()
+    w0 = problem.initial_guess(
+        lambda run: sim.run_measured(fd_truth, run.time, run.displacement, run.frequency, None)
+    )
+    g = ca.Function("g", [problem.w], [problem.g])
+    jac = ca.Function("j", [problem.w], [ca.jacobian(problem.g, problem.w)])(w0)
+    rng = np.random.default_rng(1)
+    nodes = rng.choice(np.arange(problem.index_nodes.start, problem.index_nodes.stop), 6)
+    for column in [*range(problem.n_free + problem.n_offsets), *nodes]:
+        h = 1e-6 * max(1.0, abs(w0[column]))
+        up, down = w0.copy(), w0.copy()
+        up[column] += h
+        down[column] -= h
+        finite = (np.asarray(g(up)) - np.asarray(g(down))).ravel() / (2 * h)
+        exact = np.asarray(jac[:, column].full()).ravel()
+        assert np.max(np.abs(finite - exact)) <= 1e-5 * max(1.0, np.max(np.abs(finite)))
+
+
+@pytest.fixture(scope="module")
+def recovery(fd_truth):
+    """1 % noise, 6 free parameters incl. the FD branch and the control-orifice c·A product."""
+    plan = TestPlan.grid([2.0, 6.0, 12.0], [0.15, 0.5], name="recovery")
+    traces, _ = synthesize(
+        fd_truth, plan, noise=0.01, seed=11, force_offset=5.0, displacement_noise=0.0
+    )
+    free = ["g_PVR", "p_PVR_crack", "A_PVO", "A_FDmax", "p_max", "A_CO"]
+    start = off_start(fd_truth, free)
+    return traces, start, free, fit(traces, start, free, FitSettings(tol=1e-6))
+
+
+@pytest.mark.slow
+def test_synthetic_truth_is_recovered_within_its_confidence_intervals(recovery, fd_truth):
+    traces, start, free, result = recovery
+    assert result.success, result.status
+    assert result.final_cost < 0.1 * result.initial_cost
+    for name in free:
+        value, se = result.parameters[name], result.std_error[name]
+        assert abs(value - fd_truth[name]) < 3 * se, (name, value, fd_truth[name], se)
+        assert value == pytest.approx(fd_truth[name], rel=0.05), name
+        low, high = result.ci95[name]
+        assert low < fd_truth[name] < high, name
+        assert abs(value / start[name] - 1) > 0.2  # it moved: the fit did the work
+
+
+@pytest.mark.slow
+def test_offsets_recovered_fixed_parameters_fixed_bounds_respected(recovery, fd_truth):
+    traces, start, free, result = recovery
+    for name, true_offset in traces.metadata["force_offsets"].items():
+        assert result.offsets[name] == pytest.approx(
+            true_offset, abs=3 * result.offset_std_error[name] + 0.5
+        )
+    for name in SPECS:
+        if name not in free:
+            assert result.parameters[name] == start[name]
+        assert SPECS[name].lower <= result.parameters[name] <= SPECS[name].upper
+
+
+@pytest.mark.slow
+def test_fitted_yaml_round_trips_and_is_a_params_file(recovery, tmp_path):
+    _, _, free, result = recovery
+    path = result.write_yaml(tmp_path / "fitted.yaml", data_hash="abc")
+    assert load_parameters(path) == result.parameters
+    doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    assert doc["converged"] is True
+    assert doc["fit"]["correlation"]["names"] == free
+    for name in free:
+        assert {"std_error", "ci95", "start"} <= set(doc["parameters"][name])
+
+
+def test_unknown_or_empty_free_parameters_are_refused(small_traces, fd_truth):
+    with pytest.raises(FitError, match="unknown free parameter"):
+        fit(small_traces, fd_truth, ["A_CO", "A_XX"])
+    with pytest.raises(FitError, match="no free parameters"):
+        fit(small_traces, fd_truth, [])
+
+
+def _write(traces, folder):
+    return write_measurements(traces, folder, readme_text("test", "small", "test"),
+                              {"synthetic": True})  # fmt: skip
+
+
+def test_cli_fit_writes_outputs_and_stops_short_without_yaml(small_traces, fd_truth, tmp_path):
+    data = _write(small_traces, tmp_path / "data")
+    start = save_parameters(off_start(fd_truth, ["A_PVO"]), tmp_path / "start.yaml")
+    config = tmp_path / "fit.yaml"
+    config.write_text("max_iter: 2\n", encoding="utf-8")
+    out = tmp_path / "out"
+    args = ["fit", str(data), "--params", str(start), "--free", "A_PVO", "--out", str(out)]
+    assert main([*args, "--config", str(config), "--quiet", "--no-heatmap"]) == 1
+    assert not (out / "fitted.yaml").exists()
+    assert (out / "fit_report.md").exists() and (out / "ipopt.log").exists()
+    forced = tmp_path / "forced"
+    args[-1] = str(forced)
+    assert main([*args, "--config", str(config), "--quiet", "--no-heatmap", "--force"]) == 1
+    text = (forced / "fitted.yaml").read_text(encoding="utf-8")
+    assert text.startswith("# WARNING: the fit did NOT converge")
+    assert yaml.safe_load(text)["converged"] is False
+    # The same problem with room to converge writes the tuned YAML and the heatmap report.
+    done = tmp_path / "done"
+    args[-1] = str(done)
+    assert main([*args, "--quiet"]) == 0
+    fitted = load_parameters(done / "fitted.yaml")
+    assert fitted["A_PVO"] == pytest.approx(fd_truth["A_PVO"], rel=0.02)
+    assert (done / "heatmap" / "heatmap_rebound.png").exists()
+
+
+def test_non_converged_result_refuses_to_write_yaml(small_traces, fd_truth, tmp_path):
+    result = fit(small_traces, off_start(fd_truth, ["A_PVO"]), ["A_PVO"], FitSettings(max_iter=1))
+    assert not result.success
+    with pytest.raises(ConvergenceError):
+        result.write_yaml(tmp_path / "fitted.yaml")
+    assert not (tmp_path / "fitted.yaml").exists()
+
+
+def test_cli_fit_bad_free_name_exits_2_and_writes_nothing(small_traces, fd_truth, tmp_path):
+    data = _write(small_traces, tmp_path / "data")
+    start = save_parameters(fd_truth, tmp_path / "start.yaml")
+    out = tmp_path / "out"
+    code = main(
+        ["fit", str(data), "--params", str(start), "--free", "A_PVO,nope", "--out", str(out)]
+    )
+    assert code == 2
+    assert not out.exists()

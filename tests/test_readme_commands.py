@@ -1,0 +1,47 @@
+"""Every ``fdident`` command of the README's CLI tour runs (so the README cannot rot).
+
+Outputs are redirected into a temporary folder; the two optimisations are capped (the
+fit at 3 IPOPT iterations, the peak fit at 20 evaluations), so for them only exit codes 0
+(converged) and 1 (did not converge) count as working commands.
+"""
+
+from __future__ import annotations
+
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+
+from fdident.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def readme_commands() -> list[str]:
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    tour = text.split("## CLI tour", 1)[1].split("\n## ", 1)[0]
+    return [line for line in re.findall(r"^fdident .+$", tour, flags=re.M)]
+
+
+def test_readme_lists_every_command():
+    names = {shlex.split(c)[1] for c in readme_commands()}
+    assert names == {"simulate", "synth", "fit", "fit-peaks", "heatmap", "qcm"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", readme_commands(), ids=lambda c: shlex.split(c)[1])
+def test_readme_command_runs(command, tmp_path, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    argv = shlex.split(command)[1:]
+    argv[argv.index("--out") + 1] = str(tmp_path / "out")
+    capped = {"fit", "fit-peaks"}
+    if argv[0] == "fit":
+        config = tmp_path / "fit.yaml"
+        config.write_text("max_iter: 3\n", encoding="utf-8")
+        argv[argv.index("--config") + 1] = str(config)
+    if argv[0] == "fit-peaks":
+        argv += ["--max-evaluations", "20"]
+    code = main([*argv, "--quiet"] if argv[0] not in ("heatmap",) else argv)
+    assert code in ((0, 1) if argv[0] in capped else (0,))
+    assert (tmp_path / "out").is_dir()
