@@ -6,7 +6,7 @@
 converged: true
 description: fitted by fdident fit-peaks to paper_fig9_targets.csv
 fit:
-  method: Levenberg-Marquardt on ln(parameters), forward differences, relative errors
+  method: Levenberg-Marquardt on ln(parameters), relative errors
   free:
   - A_CO
   - k_a

@@ -191,9 +191,11 @@ class Simulator:
         ode = u[2] * m.rhs(m.state, u[0], u[1], m.p)
         dae = {"x": m.state, "u": u, "p": m.p, "ode": ode}
         grid = np.arange(1, self.settings.chunk_samples + 1, dtype=float)
+        # The input jumps at every sample; BDF orders above 2 (not A-stable) then failed their
+        # error test on the lightly damped accumulator mode with noisy measured input.
+        options = {**self.settings.integrator_options(), "max_order": 2}
         return ca.integrator(
-            "sample_chunk", self.settings.integrator, dae, 0.0, grid,
-            self.settings.integrator_options(),
+            "sample_chunk", self.settings.integrator, dae, 0.0, grid, options
         )  # fmt: skip
 
     # Sine tests ----------------------------------------------------------------------------

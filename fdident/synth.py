@@ -60,7 +60,9 @@ def synthesize(
             skipped.append(sine.name)
             continue
         force = result.force + rng.normal(0.0, noise * np.max(np.abs(result.force)), t.size)
-        offsets[sine.name] = float(rng.uniform(-force_offset, force_offset)) if force_offset else 0.0
+        offsets[sine.name] = (
+            float(rng.uniform(-force_offset, force_offset)) if force_offset else 0.0
+        )
         force += offsets[sine.name]
         x_measured = x + rng.normal(0.0, displacement_noise, t.size)
         runs.append(

@@ -59,7 +59,7 @@ def run(args) -> int:
                 converged=result.success,
                 description=f"fitted by fdident fit-peaks to {args.peaks.name}",
                 fit={
-                    "method": "scipy least_squares (trust-region reflective), relative errors",
+                    "method": "Levenberg-Marquardt on ln(parameters), relative errors",
                     "free": free,
                     "start": {k: start[k] for k in free},
                     "message": result.message,

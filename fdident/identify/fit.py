@@ -146,20 +146,21 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
     started = time.perf_counter()
     problem = ShootingProblem(runs, start, free, settings)
     simulator = Simulator(settings.model_options)  # node initialisation: default tolerances
+
     w0 = problem.initial_guess(
         lambda run: simulator.run_measured(
             start, run.time, run.displacement, run.frequency, input_cutoff=settings.input_cutoff
         )
     )
-    low, high = problem.bounds(w0)
-    w0 = np.clip(w0, low, high)
+    initial_cost = 0.5 * float(np.sum(w0[problem.index_e] ** 2))
     solver = _solver(problem, settings, progress, log_file)
     n_g = problem.g.shape[0]
-    solution = solver(x0=w0, lbx=low, ubx=high, lbg=np.zeros(n_g), ubg=np.zeros(n_g))
+    low, high = problem.bounds(w0)
+    solution = solver(x0=np.clip(w0, low, high), lbx=low, ubx=high,
+                      lbg=np.zeros(n_g), ubg=np.zeros(n_g))  # fmt: skip
     stats = solver.stats()
     w = np.asarray(solution["x"]).ravel()
     analysis = analyse(problem, w)
-    initial_cost = 0.5 * float(np.sum(w0[problem.index_e] ** 2))
     return FitResult.from_solution(
         problem=problem,
         w=w,

@@ -26,7 +26,7 @@ from fdident.parameters import NAMES, ParameterSet
 from fdident.simulate import filter_displacement
 
 PRESSURE_BOUNDS = (1e-3, 60.0)  # node pressures [MPa]
-PINNED_FIRST_NODE_STATES = (0, 1, 3)  # rebound and compression pressure, gas volume
+PINNED_FIRST_NODE_STATES = (0, 1, 2, 3)  # every state of a run's first node
 
 
 @dataclass
@@ -204,15 +204,14 @@ class ShootingProblem:
         node_low = np.tile([*([PRESSURE_BOUNDS[0]] * 3), -1e7], self.n_nodes)
         node_high = np.tile([*([PRESSURE_BOUNDS[1]] * 3), 1e7], self.n_nodes)
         low[self.index_nodes], high[self.index_nodes] = node_low, node_high
-        # Each run's first node keeps its simulated (periodic) chamber pressures and gas
-        # volume: the pressures are forgotten within the burn-in interval, and the gas-volume
-        # level is invisible in the force (V_g0 is large), so left free they would be null
-        # directions of the KKT system. The slow pilot pressure stays free.
-        n_x = self.model.n_states
-        for lay in self.layouts:
-            first = self.index_nodes.start + lay.first_node * n_x
-            for state in PINNED_FIRST_NODE_STATES:
-                low[first + state] = high[first + state] = w0[first + state]
+        # Each run's first node keeps its simulated periodic state: the chamber pressures are
+        # forgotten within the burn-in interval and the gas-volume level is invisible in the
+        # force (V_g0 is large), so free they are null directions of the KKT system; a free
+        # pilot pressure was driven below the accumulator stop, where its dynamics are stiff,
+        # and IPOPT cycled. (Re-pinning them at the fitted parameters and solving again moved
+        # the parameters by < 0.01 %.)
+        pinned = self.first_node_indices()
+        low[pinned] = high[pinned] = w0[pinned]
         self.pinned = np.flatnonzero(low == high)
         return low, high
 
@@ -226,6 +225,14 @@ class ShootingProblem:
             "hess_gn", [self.w, ca.MX.sym("p", 0), lam_f, lam_g], [hess],
             ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"],
         )  # fmt: skip
+
+    def first_node_indices(self) -> np.ndarray:
+        """Positions in w of the pinned first-node states of every run."""
+        n_x = self.model.n_states
+        return np.array([
+            self.index_nodes.start + lay.first_node * n_x + state
+            for lay in self.layouts for state in PINNED_FIRST_NODE_STATES
+        ])  # fmt: skip
 
     def initial_guess(self, simulate_run) -> np.ndarray:
         """Node states from simulating the start parameters through each measured input.

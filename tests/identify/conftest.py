@@ -23,5 +23,5 @@ def fd_truth():
 def small_traces(fd_truth):
     """Two runs, 1 % force noise, per-run offsets up to 5 N: quick fits and the CLI paths."""
     plan = TestPlan.grid([6.0, 12.0], [0.5], name="small")
-    traces, _ = synthesize(fd_truth, plan, noise=0.01, seed=7, force_offset=5.0, cycles=1)
+    traces, _ = synthesize(fd_truth, plan, noise=0.01, seed=7, force_offset=5.0, cycles=2)
     return traces
