@@ -50,7 +50,10 @@ class FitResult:
                       initial_cost, final_cost, wall_time, settings) -> FitResult:  # fmt: skip
         theta = w[problem.index_theta]
         values = problem.scaling.to_physical(theta)
-        fitted = problem.start.replace(**dict(zip(problem.free, values, strict=True)))
+        fitted = ParameterSet(
+            {**problem.start, **dict(zip(problem.free, values, strict=True))},
+            source=f"fitted from {problem.start.source}",
+        )
         slope = problem.scaling.derivative(theta)
         t = t_quantile(analysis.dof)
         std, ci = {}, {}
@@ -58,7 +61,8 @@ class FitResult:
             se = float(analysis.std_error_theta[i])
             std[name] = float(slope[i] * se)
             if problem.scaling.kinds[i] == "log":
-                ci[name] = (values[i] * math.exp(-t * se), values[i] * math.exp(t * se))
+                spread = math.exp(min(t * se, 700.0))  # an unresolved parameter: CI ~ (0, inf)
+                ci[name] = (values[i] / spread, values[i] * spread)
             else:
                 ci[name] = (values[i] - t * std[name], values[i] + t * std[name])
         offsets = w[problem.index_offsets]
