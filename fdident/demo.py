@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
         if (
             path.is_file()
             and path.suffix in (".yaml", ".md", ".png", ".csv")
-            and "traces" not in path.parts
+            and not path.parent.name.endswith("traces")
         ):
             print(f"  {path.relative_to(out)}")
     return 0
