@@ -72,8 +72,8 @@ class FitSettings:
     rtol: float = 1e-8
     atol: float = 1e-8
     max_num_steps: int = 20_000
-    max_iter: int = 100
-    tol: float = 1e-8
+    max_iter: int = 150
+    tol: float = 1e-6
     acceptable_tol: float = 1e-5
     acceptable_iter: int = 3
     mu_strategy: str = "monotone"
