@@ -51,3 +51,10 @@ def stroke_amplitude(params: ParameterSet) -> float:
     """The smaller of the two stroke limits [m] (readers reject runs beyond it)."""
     low, high = stroke_limits(params)
     return min(-low, high)
+
+
+def free_names(text: str) -> list[str]:
+    """``--free A_CO,k_a`` -> validated list of free-parameter names."""
+    from fdident.identify.fit import check_free
+
+    return check_free([name.strip() for name in text.split(",") if name.strip()])

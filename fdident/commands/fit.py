@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from fdident.commands.common import measured_run_simulator, stroke_amplitude
+from fdident.commands.common import free_names, measured_run_simulator, stroke_amplitude
 from fdident.model.damper import ModelOptions
 from fdident.outputs import progress_printer, staged_output
 
@@ -47,13 +47,13 @@ def add_parser(subparsers) -> None:
 
 def run(args) -> int:
     from fdident.analysis.report import heatmap_report
-    from fdident.identify.fit import FitSettings, check_free, fit
+    from fdident.identify.fit import FitSettings, fit
     from fdident.parameters import load_parameters
     from fdident.rig import read_measurements
     from fdident.simulate import Simulator
 
     start = load_parameters(args.params)
-    free = check_free([name.strip() for name in args.free.split(",") if name.strip()])
+    free = free_names(args.free)
     settings = FitSettings.load(args.config) if args.config else FitSettings()
     if args.option:
         overrides = ModelOptions.from_strings(args.option).as_dict()

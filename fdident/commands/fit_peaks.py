@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from fdident.commands.common import free_names
 from fdident.model.damper import ModelOptions
 from fdident.outputs import progress_printer, staged_output
 
@@ -38,12 +39,11 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
-    from fdident.identify.fit import check_free
     from fdident.identify.peaks import fit_peaks, read_peak_table
     from fdident.parameters import load_parameters, parameters_document, write_yaml
 
     start = load_parameters(args.params)
-    free = check_free([name.strip() for name in args.free.split(",") if name.strip()])
+    free = free_names(args.free)
     table = read_peak_table(args.peaks)
     options = ModelOptions.from_strings(args.option)
     say = progress_printer(args.quiet)
