@@ -8,7 +8,7 @@ where n is the spatial frequency [cycle/m]. The classes A–H are given by the
 geometric mean of G_d(n0) in each class (A: 16e-6 m³, each class ×4), and the
 class *boundaries* A–B, B–C, …, G–H by the values between them (A–B: 32e-6 m³,
 each boundary ×4). The paper (Sec. 2.2, "ISO 8086", a misprint for ISO 8608,
-``MODEL-NOTES.md`` item 11) uses the boundaries A–B, C–D and E–F, following
+``docs/model.md``) uses the boundaries A–B, C–D and E–F, following
 Agostinacchio et al. (2014), whose profile is a sum of cosines of amplitude
 
     √Δn · 2^k · 10⁻³ · (n0 / n_i),   k = 3 (A–B), 4 (B–C), …, 9 (G–H),

@@ -17,7 +17,7 @@ from fdident.roads import (
 
 
 def test_class_boundaries_follow_agostinacchio():
-    # G_d(n0) = (2^k 1e-3)^2 / 2 with k = 3 (A-B), 5 (C-D), 7 (E-F): MODEL-NOTES item 11.
+    # G_d(n0) = (2^k 1e-3)^2 / 2 with k = 3 (A-B), 5 (C-D), 7 (E-F) (Agostinacchio et al. 2014).
     assert BOUNDARY_LEVELS["A-B"] == pytest.approx(32e-6)
     assert BOUNDARY_LEVELS["C-D"] == pytest.approx(512e-6)
     assert BOUNDARY_LEVELS["E-F"] == pytest.approx(8192e-6)

@@ -63,7 +63,7 @@ def test_steady_state_criterion_holds_for_the_returned_cycle(fd, tab1):
     assert abs(-force.min() - r.peak_compression_force) < 0.5
 
 
-# Independent implementation of the corrected model (issue cross-check, MODEL-NOTES table):
+# Independent implementation of the corrected model (cross-check table of docs/model.md):
 # peaks at 1 Hz for v = 0.05 / 0.15 / 0.25 / 0.35 m/s. (0.50 m/s at 1 Hz exceeds the stroke:
 # see docs/model.md.)
 CROSS_CHECK = [(0.05, 101, 172), (0.15, 900, 401), (0.25, 1278, 465), (0.35, 1421, 530)]
@@ -77,7 +77,7 @@ def test_cross_check_against_independent_implementation(fd, tab1, velocity, rebo
 
 
 def test_printed_eq13_force_rises_with_frequency_corrected_falls(tab1):
-    """Erratum 4 made executable (MODEL-NOTES: printed reading 1204 N -> 1635 N at 0.5 m/s)."""
+    """Erratum 4 made executable (an independent audit: printed reading 1204 N -> 1635 N)."""
     printed = Simulator({"fd_opening": "printed"})
     low, high = (printed.run_sine(tab1, f, 0.5).peak_rebound_force for f in (2.0, 12.0))
     assert high > low + 300

@@ -6,7 +6,7 @@ Equations of motion, body (sprung) mass M_b and wheel (unsprung) mass M_w::
     M_w z̈2 =  k_s (z1 − z2) + F_s + (F_t − F_static)           # Eq. 22, corrected
 
 Eqs. 22–23 are printed with positive-feedback springs, which is unstable
-(``MODEL-NOTES.md`` item 10); the form above is the standard one.
+(``docs/model.md``); the form above is the standard one.
 
 - z1, z2 [m] are the body and wheel displacements *from static equilibrium* (upward
   positive). With linear springs the weights are carried by the static deflections,

@@ -20,7 +20,8 @@ from fdident.rig.signals import derivative_window, derive_velocity
 HERE = Path(__file__).parent
 ROOT = HERE.parents[1]
 MR_SUBSET = ROOT / "measurements" / "labcontrol-mr-damper"
-MR_FULL = Path("/work/shared/external-data/labcontrol-mr-damper")
+# The full 64-run set lives outside the repository, in shared/ beside the checkout.
+MR_FULL = HERE.resolve().parents[1].parent / "shared" / "external-data" / "labcontrol-mr-damper"
 GOOD = HERE.parent / "data" / "good"
 
 
