@@ -12,8 +12,8 @@ from fdident.simulate import SimulationSettings, Simulator
 DEFAULT_INPUT_CUTOFF = 100.0
 
 
-def add_model_arguments(parser: argparse.ArgumentParser) -> None:
-    """The model-option and integrator flags of every simulating command."""
+def add_option_argument(parser: argparse.ArgumentParser, note: str = "") -> None:
+    """The repeatable ``--option NAME=VALUE`` flag (model options)."""
     parser.add_argument(
         "--option",
         action="append",
@@ -22,9 +22,14 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
         help=(
             "model option (repeatable): variant=fd|conventional, relief_law=linear|printed, "
             "accumulator_reference=absolute|compression, fd_opening=corrected|printed, "
-            "fd_area=linear|quadratic, smoothing=<width in MPa>"
+            "fd_area=linear|quadratic, smoothing=<width in MPa>" + note
         ),
     )
+
+
+def add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """The model-option and integrator flags of every simulating command."""
+    add_option_argument(parser)
     parser.add_argument(
         "--integrator", choices=("cvodes", "idas"), default="cvodes", help="SUNDIALS integrator"
     )

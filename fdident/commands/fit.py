@@ -5,7 +5,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from fdident.commands.common import free_names, measured_run_simulator, stroke_amplitude
+from fdident.commands.common import (
+    add_option_argument,
+    free_names,
+    measured_run_simulator,
+    stroke_amplitude,
+)
 from fdident.model.damper import ModelOptions
 from fdident.outputs import progress_printer, staged_output
 
@@ -30,13 +35,7 @@ def add_parser(subparsers) -> None:
     )
     parser.add_argument("--config", type=Path, help="fit settings YAML (configs/fit.yaml)")
     parser.add_argument("--out", required=True, type=Path, help="output folder")
-    parser.add_argument(
-        "--option",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="model option (repeatable), overrides model_options of --config",
-    )
+    add_option_argument(parser, "; overrides model_options of --config")
     parser.add_argument(
         "--force", action="store_true", help="write fitted.yaml even if not converged"
     )
@@ -55,11 +54,9 @@ def run(args) -> int:
     start = load_parameters(args.params)
     free = free_names(args.free)
     settings = FitSettings.load(args.config) if args.config else FitSettings()
-    if args.option:
-        overrides = ModelOptions.from_strings(args.option).as_dict()
-        defaults = ModelOptions().as_dict()
-        changed = {k: v for k, v in overrides.items() if v != defaults[k]}
-        settings.model_options = {**settings.model_options, **changed}
+    if args.option:  # options given on the command line win over the config's
+        merged = {**settings.model_options, **ModelOptions.parse_pairs(args.option)}
+        settings.model_options = ModelOptions.from_mapping(merged).as_dict()
     settings.validate()
     traces = read_measurements(args.measurements, stroke=stroke_amplitude(start))
     say = progress_printer(args.quiet)

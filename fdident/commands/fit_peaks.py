@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from fdident.commands.common import free_names
+from fdident.commands.common import add_option_argument, free_names
 from fdident.model.damper import ModelOptions
 from fdident.outputs import progress_printer, staged_output
 
@@ -25,9 +25,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--params", required=True, type=Path, help="start parameter YAML")
     parser.add_argument("--free", required=True, help="comma-separated free parameters")
     parser.add_argument("--out", required=True, type=Path, help="output folder")
-    parser.add_argument(
-        "--option", action="append", default=[], metavar="NAME=VALUE", help="model option"
-    )
+    add_option_argument(parser)
     parser.add_argument(
         "--max-evaluations", type=int, default=400, help="cap on simulated peak tables"
     )

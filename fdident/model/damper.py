@@ -127,10 +127,10 @@ class ModelOptions:
                 ) from None
         return cls(**values)
 
-    @classmethod
-    def from_strings(cls, pairs: list[str] | None) -> ModelOptions:
-        """Options from ``["name=value", ...]`` (the CLI's ``--option``)."""
-        values = {}
+    @staticmethod
+    def parse_pairs(pairs: list[str] | None) -> dict[str, str]:
+        """``["name=value", ...]`` (the CLI's ``--option``) -> the mapping given, unvalidated."""
+        values: dict[str, str] = {}
         for pair in pairs or []:
             name, sep, value = pair.partition("=")
             name = name.strip()
@@ -139,7 +139,12 @@ class ModelOptions:
             if name in values:
                 raise ModelOptionError(f"option {name!r} given twice")
             values[name] = value.strip()
-        return cls.from_mapping(values)
+        return values
+
+    @classmethod
+    def from_strings(cls, pairs: list[str] | None) -> ModelOptions:
+        """Options from ``["name=value", ...]`` (the CLI's ``--option``)."""
+        return cls.from_mapping(cls.parse_pairs(pairs))
 
     def as_dict(self) -> dict:
         return asdict(self)

@@ -159,3 +159,15 @@ def test_cli_fit_bad_free_name_exits_2_and_writes_nothing(small_traces, fd_truth
     )
     assert code == 2
     assert not out.exists()
+
+
+def test_cli_option_overrides_the_config_even_back_to_a_default(small_traces, fd_truth, tmp_path):
+    data = _write(small_traces, tmp_path / "data")
+    start = save_parameters(fd_truth, tmp_path / "start.yaml")
+    config = tmp_path / "fit.yaml"
+    config.write_text("max_iter: 1\nmodel_options: {variant: conventional}\n", encoding="utf-8")
+    out = tmp_path / "out"
+    args = ["fit", str(data), "--params", str(start), "--free", "A_PVO", "--config", str(config)]
+    main([*args, "--option", "variant=fd", "--out", str(out), "--quiet", "--force", "--no-heatmap"])
+    fitted = yaml.safe_load((out / "fitted.yaml").read_text(encoding="utf-8"))
+    assert fitted["fit"]["model_options"]["variant"] == "fd"
