@@ -5,6 +5,7 @@ Run (in parts; each part is a few minutes on a shared 2-core machine)::
     .venv/bin/python benchmarks/bench_fit.py --runs 5,25 --skip-peer
     .venv/bin/python benchmarks/bench_fit.py --runs 5 --peer default --max-peer-seconds 240
     .venv/bin/python benchmarks/bench_fit.py --runs 75 --samples-per-cycle 100 --skip-peer
+    .venv/bin/python benchmarks/bench_fit.py --runs 75 --skip-peer --cold
 
 Data: synthetic Tab. 3 set (``fdident.synth.synthesize``: the runs within stroke, 2 cycles
 each at 1 kHz, 1 % force noise, default displacement noise 1e-5 m, seed 0) from the Tab. 1
@@ -13,6 +14,8 @@ is spread evenly over the plan.
 
 - fdident: ``fit(traces, start, free, FitSettings(...))`` (lifted Gauss-Newton multiple
   shooting, defaults unless ``--samples-per-cycle`` / ``--interval`` / ``--integrator``).
+  The Radau step is compiled to C once per model and free set and cached; ``--cold``
+  starts from an empty cache so that the wall time includes the compilation.
 - peer: what a user would otherwise write: ``scipy.optimize.least_squares`` over the log
   parameters around single-shooting ``solve_ivp`` (LSODA) simulations of each run through the
   same filtered measured displacement (cubic spline, velocity its derivative), each from rest
@@ -36,6 +39,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import tempfile
 import time
 from pathlib import Path
 
@@ -245,10 +250,16 @@ def main() -> None:
         help="FitSettings.samples_per_cycle (0 = every sample)",
     )
     parser.add_argument("--interval", type=float, default=0.02, help="FitSettings.interval [s]")
-    parser.add_argument("--integrator", default="collocation", help="collocation or cvodes")
+    parser.add_argument("--integrator", default="radau", help="radau or cvodes")
+    parser.add_argument(
+        "--cold", action="store_true",
+        help="compile the Radau step afresh (an empty FDIDENT_CACHE): wall time includes it",
+    )  # fmt: skip
     parser.add_argument("--max-iter", type=int, default=100, help="FitSettings.max_iter")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()  # fmt: skip
+    if args.cold:
+        os.environ["FDIDENT_CACHE"] = tempfile.mkdtemp(prefix="fdident-cold-")
 
     true = ParameterSet.default()
     start = start_parameters(true)

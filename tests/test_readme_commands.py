@@ -30,7 +30,11 @@ def test_readme_lists_every_command():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("command", readme_commands(), ids=lambda c: shlex.split(c)[1])
+@pytest.mark.parametrize(
+    "command",
+    readme_commands(),
+    ids=lambda c: shlex.split(c)[1] + ("-multistart" if "--multistart" in c else ""),
+)
 def test_readme_command_runs(command, tmp_path, monkeypatch):
     monkeypatch.chdir(ROOT)
     argv = shlex.split(command)[1:]
@@ -39,7 +43,10 @@ def test_readme_command_runs(command, tmp_path, monkeypatch):
     if argv[0] == "fit":
         config = tmp_path / "fit.yaml"
         config.write_text("max_iter: 3\n", encoding="utf-8")
-        argv[argv.index("--config") + 1] = str(config)
+        if "--config" in argv:
+            argv[argv.index("--config") + 1] = str(config)
+        else:
+            argv += ["--config", str(config)]
     if argv[0] == "fit-peaks":
         argv += ["--max-evaluations", "20"]
     code = main([*argv, "--quiet"] if argv[0] not in ("heatmap",) else argv)

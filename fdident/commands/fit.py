@@ -11,6 +11,7 @@ from fdident.commands.common import (
     measured_run_simulator,
     stroke_amplitude,
 )
+from fdident.errors import FitError
 from fdident.model.damper import ModelOptions
 from fdident.outputs import progress_printer, staged_output
 
@@ -40,6 +41,16 @@ def add_parser(subparsers) -> None:
         "--force", action="store_true", help="write fitted.yaml even if not converged"
     )
     parser.add_argument("--no-heatmap", action="store_true", help="skip the heatmap report")
+    parser.add_argument(
+        "--multistart", type=int, default=0, metavar="N",
+        help="also fit from N seeded Latin-hypercube starts within --spread of the start; "
+        "fitted.yaml is the converged fit of lowest cost, multistart.csv lists every optimum",
+    )  # fmt: skip
+    parser.add_argument("--seed", type=int, default=0, help="seed of the multi-start starts")
+    parser.add_argument(
+        "--spread", type=float, default=2.0,
+        help="multi-start box: factor around each start value (default 2)",
+    )  # fmt: skip
     parser.add_argument("--quiet", action="store_true", help="no per-iteration progress")
     parser.set_defaults(run=run)
 
@@ -47,6 +58,7 @@ def add_parser(subparsers) -> None:
 def run(args) -> int:
     from fdident.analysis.report import heatmap_report
     from fdident.identify.fit import FitSettings, fit
+    from fdident.identify.multistart import latin_hypercube_starts, multistart
     from fdident.parameters import load_parameters
     from fdident.rig import read_measurements
     from fdident.simulate import Simulator
@@ -58,6 +70,10 @@ def run(args) -> int:
         merged = {**settings.model_options, **ModelOptions.parse_pairs(args.option)}
         settings.model_options = ModelOptions.from_mapping(merged).as_dict()
     settings.validate()
+    if args.multistart < 0:
+        raise FitError(f"--multistart must be >= 0, got {args.multistart}")
+    if args.multistart:  # refuse a bad spread before any fitting
+        latin_hypercube_starts(start, free, 1, args.seed, args.spread, settings.scaling)
     traces = read_measurements(args.measurements, stroke=stroke_amplitude(start))
     say = progress_printer(args.quiet)
     for warning in traces.warnings:
@@ -70,8 +86,17 @@ def run(args) -> int:
 
     with staged_output(args.out) as staging:
         result = fit(traces, start, free, settings, progress=progress,
-                     log_file=staging / "ipopt.log")  # fmt: skip
-        (staging / "fit_report.md").write_text(result.report(), encoding="utf-8")
+                     log_file=staging / "ipopt.log", message=say)  # fmt: skip
+        report = result.report()
+        if args.multistart:
+            starts = multistart(fit, traces, start, free, args.multistart, args.seed,
+                                args.spread, settings, first=result, message=say)  # fmt: skip
+            starts.table().to_csv(staging / "multistart.csv", index=False, float_format="%.8g")
+            result = starts.best
+            report = result.report() + "\n" + starts.report()
+            say(f"multi-start: {len(starts.converged)} of {len(starts.results)} converged; "
+                f"best cost {result.final_cost:.6g}")  # fmt: skip
+        (staging / "fit_report.md").write_text(report, encoding="utf-8")
         fitted_dir = staging / "fitted_traces"
         fitted_dir.mkdir()
         for name, frame in result.fitted_traces.items():
@@ -85,7 +110,7 @@ def run(args) -> int:
                 )
                 heatmap_report(traces, result.parameters, staging / "heatmap", simulate_run)
     for warning in result.warnings:
-        say(f"identifiability: {warning}")
+        say(f"warning: {warning}")
     if not result.success:
         print(
             f"fdident fit: IPOPT did not converge ({result.status}, {result.iterations} "

@@ -2,8 +2,9 @@
 
 ``fit(traces, start, free, settings)`` is the orchestrator; the pieces are the
 parameter scaling (:mod:`.scaling`), the NLP (:mod:`.problem`), the covariance
-and identifiability analysis (:mod:`.uncertainty`) and the result with its YAML
-and report (:mod:`.result`).
+and identifiability analysis (:mod:`.uncertainty`), the result with its YAML
+and report (:mod:`.result`), the Radau sample step (:mod:`.radau`, compiled by
+:mod:`.compile`) and multi-start (:mod:`.multistart`).
 """
 
 from fdident.identify.fit import FitSettings, fit

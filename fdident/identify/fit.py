@@ -18,6 +18,7 @@ from fdident.parameters import SPECS, ParameterSet, read_yaml_mapping
 from fdident.simulate import Simulator
 
 HESSIANS = ("gauss-newton", "exact", "limited-memory")
+NEWTON_WARNING = 1e-6  # largest acceptable Radau stage residual at the solution [MPa]
 
 
 @dataclass
@@ -39,10 +40,15 @@ class FitSettings:
     hessian
         ``gauss-newton`` (lifted, default), ``exact`` or ``limited-memory``.
     integrator
-        Per shooting interval: ``collocation`` (Radau IIA, fixed steps, default) or
-        ``cvodes`` (adaptive BDF with forward sensitivities).
+        Per sample: ``radau`` (Radau IIA, fixed steps, sensitivities from the implicit
+        function theorem, compiled to C; default) or per shooting interval ``cvodes``
+        (adaptive BDF with CasADi forward sensitivities).
     elements_per_sample
-        Collocation elements per sample interval (2: unbiased; 1 biased a fit).
+        Radau elements per sample interval.
+    newton_iterations
+        Damped Newton steps per Radau element (the largest remaining residual is reported).
+    compile
+        Compile the Radau step to C (cached; needs a C compiler, else it runs uncompiled).
     scaling
         ``log`` (default) or ``affine`` parameter scaling.
     rtol, atol
@@ -66,8 +72,10 @@ class FitSettings:
     force_offset: bool = True
     input_cutoff: float = 100.0
     hessian: str = "gauss-newton"
-    integrator: str = "collocation"
+    integrator: str = "radau"
     elements_per_sample: int = 2
+    newton_iterations: int = 8
+    compile: bool = True
     scaling: str = "log"
     rtol: float = 1e-8
     atol: float = 1e-8
@@ -84,8 +92,13 @@ class FitSettings:
     def validate(self) -> FitSettings:
         if self.hessian not in HESSIANS:
             raise ConfigError(f"hessian {self.hessian!r} is not one of {', '.join(HESSIANS)}")
-        if self.integrator not in ("collocation", "cvodes"):
-            raise ConfigError(f"integrator {self.integrator!r} is not collocation or cvodes")
+        if self.integrator not in ("radau", "cvodes"):
+            raise ConfigError(f"integrator {self.integrator!r} is not radau or cvodes")
+        if self.integrator == "radau" and self.hessian == "exact":
+            raise ConfigError("hessian: exact needs integrator: cvodes (radau gives first "
+                              "derivatives only)")  # fmt: skip
+        if self.elements_per_sample < 1 or self.newton_iterations < 1:
+            raise ConfigError("elements_per_sample and newton_iterations must be >= 1")
         if not self.interval > 0:
             raise ConfigError(f"interval must be positive, got {self.interval!r}")
         ModelOptions.from_mapping(self.model_options)
@@ -120,7 +133,7 @@ def check_free(free: list[str]) -> list[str]:
 
 
 def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | None = None,
-        progress=None, log_file: str | Path | None = None) -> FitResult:  # fmt: skip
+        progress=None, log_file: str | Path | None = None, message=None) -> FitResult:  # fmt: skip
     """Fit the free parameters to every run of ``traces`` at once.
 
     Parameters
@@ -137,6 +150,8 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
         Called as ``progress(iteration, cost, constraint_violation, step)`` per IPOPT iteration.
     log_file
         Where IPOPT writes its own log.
+    message
+        Called with a line of text before the slow set-up steps (compiling, simulating).
     """
     settings = (settings or FitSettings()).validate()
     free = check_free(free)
@@ -144,14 +159,17 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
     if not runs:
         raise FitError("no runs to fit")
     started = time.perf_counter()
-    problem = ShootingProblem(runs, start, free, settings)
-    simulator = Simulator(settings.model_options)  # node initialisation: default tolerances
-
-    w0 = problem.initial_guess(
-        lambda run: simulator.run_measured(
-            start, run.time, run.displacement, run.frequency, input_cutoff=settings.input_cutoff
-        )
-    )
+    say = message or (lambda text: None)
+    problem = ShootingProblem(runs, start, free, settings, progress=say)
+    say(f"simulating the start through {len(runs)} measured inputs")
+    if settings.integrator == "radau":
+        w0 = problem.initial_guess()  # the fit's own sample map: continuity gaps start at 0
+    else:
+        simulator = Simulator(settings.model_options)  # default tolerances
+        w0 = problem.initial_guess(
+            lambda run: simulator.run_measured(start, run.time, run.displacement, run.frequency,
+                                               input_cutoff=settings.input_cutoff)
+        )  # fmt: skip
     initial_cost = 0.5 * float(np.sum(w0[problem.index_e] ** 2))
     solver = _solver(problem, settings, progress, log_file)
     n_g = problem.g.shape[0]
@@ -161,6 +179,13 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
     stats = solver.stats()
     w = np.asarray(solution["x"]).ravel()
     analysis = analyse(problem, w)
+    if settings.integrator == "radau":
+        newton = problem.evaluate(w)[2]  # largest stage residual at the solution [MPa, cm³]
+        if newton > NEWTON_WARNING:
+            analysis.warnings.append(
+                f"the Radau Newton iteration left a residual of {newton:.2g} at the solution: "
+                "raise newton_iterations (or elements_per_sample)"
+            )
     return FitResult.from_solution(
         problem=problem,
         w=w,
@@ -190,6 +215,10 @@ def _solver(problem: ShootingProblem, settings: FitSettings, progress, log_file)
         ipopt["output_file"] = str(log_file)
         ipopt["file_print_level"] = 5
         ipopt["print_level"] = 0
+    if settings.integrator == "radau":
+        options["jac_g"] = _RadauJacobian(problem)
+        # The compiled step has no CasADi derivatives: nothing may ask for them.
+        options.update(no_nlp_grad=True, calc_lam_p=False)
     if settings.hessian == "gauss-newton":
         options["hess_lag"] = problem.gauss_newton_hessian()
         ipopt["hessian_constant"] = "yes"
@@ -204,8 +233,41 @@ def _solver(problem: ShootingProblem, settings: FitSettings, progress, log_file)
         solver = ca.nlpsol("fit", "ipopt", nlp, options)
     except RuntimeError as exc:  # pragma: no cover - CasADi construction failure
         raise FitError(f"could not build the NLP: {exc}") from None
-    solver._callback = options.get("iteration_callback")  # keep the callback alive
+    solver._callbacks = [options.get("iteration_callback"), options.get("jac_g")]  # keep alive
     return solver
+
+
+class _RadauJacobian(ca.Callback):
+    """g(w) and ∂g/∂w assembled from the Radau sensitivities (:meth:`ShootingProblem.evaluate`)."""
+
+    def __init__(self, problem: ShootingProblem):
+        ca.Callback.__init__(self)
+        self.problem = problem
+        self.construct("radau_jac_g", {})
+
+    def get_n_in(self):
+        return 2
+
+    def get_n_out(self):
+        return 2
+
+    def get_name_in(self, i):
+        return ("x", "p")[i]
+
+    def get_name_out(self, i):
+        return ("g", "jac_g_x")[i]
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.problem.n_w, 1) if i == 0 else ca.Sparsity(0, 1)
+
+    def get_sparsity_out(self, i):
+        if i == 0:
+            return ca.Sparsity.dense(self.problem.g.shape[0], 1)
+        return self.problem.jacobian_sparsity
+
+    def eval(self, arg):
+        g, values, _ = self.problem.evaluate(np.asarray(arg[0]).ravel())
+        return [ca.DM(g), ca.DM(self.problem.jacobian_sparsity, values)]
 
 
 class _IterationCallback(ca.Callback):

@@ -178,7 +178,7 @@ class FitResult:
                 f"{conv(self.parameters[name]):.5g} | {conv(self.std_error[name]):.3g} | "
                 f"[{conv(low):.5g}, {conv(high):.5g}] |"
             )
-        lines += ["", "## Identifiability", ""]
+        lines += ["", "## Identifiability and warnings", ""]
         lines += [f"- {w}" for w in self.warnings] or ["- no warnings"]
         if len(self.free) > 1:
             lines += ["", "Correlation matrix:", "", "| | " + " | ".join(self.free) + " |"]

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 from scipy import stats
@@ -38,17 +37,11 @@ class Uncertainty:
     resolved: bool = True
 
 
-def _sparse(dm: ca.DM) -> sp.csc_matrix:
-    rows, cols = dm.sparsity().get_triplet()
-    return sp.csc_matrix((np.asarray(dm.nonzeros()), (rows, cols)), shape=dm.shape)
-
-
 def analyse(problem, w: np.ndarray) -> Uncertainty:
     """Covariance of the free parameters and offsets at the solution ``w``."""
-    jac = ca.Function("jac_g", [problem.w], [ca.jacobian(problem.g, problem.w)])
     # Pinned variables (lower = upper bound) are constants, not unknowns: drop their columns.
     keep = np.setdiff1d(np.arange(problem.n_w), getattr(problem, "pinned", []))
-    A = _sparse(jac(w))[:, keep]
+    A = problem.jacobian(w)[:, keep]
     n_w, n_g = keep.size, A.shape[0]
     h = np.zeros(problem.n_w)
     h[problem.index_e] = 1.0

@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from fdident.cli import main
-from fdident.errors import ConvergenceError, FitError
+from fdident.errors import ConfigError, ConvergenceError, FitError
 from fdident.identify import FitSettings, fit
 from fdident.identify.problem import ShootingProblem
 from fdident.parameters import SPECS, load_parameters, save_parameters
@@ -29,25 +29,37 @@ def off_start(truth, free, factor=0.3):
     return start
 
 
-def test_sensitivities_match_finite_differences(small_traces, fd_truth):
+@pytest.mark.parametrize("integrator, step, tolerance",
+                         [("radau", 1e-6, 1e-5), ("cvodes", 1e-4, 1e-2)])  # fmt: skip
+def test_sensitivities_match_finite_differences(small_traces, fd_truth, integrator, step,
+                                                tolerance):  # fmt: skip
+    """The assembled Jacobian (radau) and CasADi's (cvodes) against central differences.
+
+    CVODES's adaptive steps (rtol 1e-8) make the differences noisy: 0.2-2.6 % with a step of
+    1e-6, up to 0.4 % with 1e-4; a wrong or missing sensitivity term is off by O(1).
+    """
     free = ["g_PVR", "A_CO", "p_FD_crack"]
-    problem = ShootingProblem(list(small_traces), fd_truth, free, FitSettings())
+    settings = FitSettings(integrator=integrator)
+    problem = ShootingProblem(list(small_traces), fd_truth, free, settings)
     sim = Simulator()
     w0 = problem.initial_guess(
         lambda run: sim.run_measured(fd_truth, run.time, run.displacement, run.frequency, None, 100)
     )
     g = ca.Function("g", [problem.w], [problem.g])
-    jac = ca.Function("j", [problem.w], [ca.jacobian(problem.g, problem.w)])(w0)
+    jac = problem.jacobian(w0)
     rng = np.random.default_rng(1)
     nodes = rng.choice(np.arange(problem.index_nodes.start, problem.index_nodes.stop), 6)
-    for column in [*range(problem.n_free + problem.n_offsets), *nodes]:
-        h = 1e-6 * max(1.0, abs(w0[column]))
+    residuals = rng.choice(np.arange(problem.index_e.start, problem.index_e.stop), 3)
+    for column in [*range(problem.n_free + problem.n_offsets), *nodes, *residuals]:
+        h = step * max(1.0, abs(w0[column]))
         up, down = w0.copy(), w0.copy()
         up[column] += h
         down[column] -= h
         finite = (np.asarray(g(up)) - np.asarray(g(down))).ravel() / (2 * h)
-        exact = np.asarray(jac[:, column].full()).ravel()
-        assert np.max(np.abs(finite - exact)) <= 1e-5 * max(1.0, np.max(np.abs(finite)))
+        exact = jac[:, [column]].toarray().ravel()
+        assert np.max(np.abs(finite - exact)) <= tolerance * max(1.0, np.max(np.abs(finite)))
+    if integrator == "radau":  # the assembled constraints are the MX graph's
+        assert np.allclose(problem.evaluate(w0)[0], np.asarray(g(w0)).ravel(), atol=1e-12)
 
 
 @pytest.fixture(scope="module")
@@ -171,3 +183,18 @@ def test_cli_option_overrides_the_config_even_back_to_a_default(small_traces, fd
     main([*args, "--option", "variant=fd", "--out", str(out), "--quiet", "--force", "--no-heatmap"])
     fitted = yaml.safe_load((out / "fitted.yaml").read_text(encoding="utf-8"))
     assert fitted["fit"]["model_options"]["variant"] == "fd"
+
+
+def test_an_unconverged_radau_newton_iteration_is_reported(small_traces, fd_truth):
+    """One Newton step per element leaves stage residuals; the fit must say so."""
+    settings = FitSettings(newton_iterations=1, max_iter=2)
+    result = fit(small_traces, fd_truth, ["A_PVO"], settings)
+    assert any("Newton iteration left a residual" in w for w in result.warnings)
+    converged = fit(small_traces, fd_truth, ["A_PVO"], FitSettings(max_iter=2))
+    assert not any("Newton" in w for w in converged.warnings)
+
+
+def test_exact_hessian_needs_cvodes():
+    with pytest.raises(ConfigError, match="cvodes"):
+        FitSettings(hessian="exact").validate()
+    FitSettings(hessian="exact", integrator="cvodes").validate()
