@@ -66,8 +66,9 @@ def test_sensitivities_match_finite_differences(small_traces, fd_truth, integrat
 def recovery(fd_truth):
     """1 % noise, 6 free parameters incl. the FD branch and the control-orifice c·A product.
 
-    Seed 12. Over seeds 11-13, 3 of 18 reported 95 % intervals missed the truth (by 2.1-2.5
-    standard errors; all 18 within 3 SE and 2.5 %): a little more often than nominal.
+    Seed 12. Over seeds 11-16, 2 of 36 reported 95 % intervals missed the truth (by 2.1 and
+    2.2 standard errors; all 36 within 2.3 SE and 2.1 %): as often as nominal. (With one
+    collocation element per sample, 3 of 18 missed over seeds 11-13.)
     """
     plan = TestPlan.grid([2.0, 6.0, 12.0], [0.15, 0.5], name="recovery")
     traces, _ = synthesize(
