@@ -16,11 +16,12 @@ import time
 from pathlib import Path
 
 from fdident.cli import main as cli
-from fdident.parameters import load_parameters, save_parameters
+from fdident.parameters import load_parameters
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "measurements" / "example-fd-damper"
 TRUTH = ROOT / "configs" / "paper_fig9_fit.yaml"  # the example set's generating parameters
+START = ROOT / "configs" / "example_fit_start.yaml"  # TRUTH with FREE 30 % off
 FREE = ("g_PVR", "p_PVR_crack", "A_PVO", "A_CO", "A_FDmax", "p_max")
 
 
@@ -47,12 +48,9 @@ def main(argv: list[str] | None = None) -> int:
         "--plan", str(configs / "tab3_plan.yaml"), "--out", str(out / "simulate"), "--quiet",
     ])  # fmt: skip
 
-    truth = load_parameters(TRUTH)
-    start = truth.replace(**{k: truth[k] * (0.7 if i % 2 else 1.3) for i, k in enumerate(FREE)})
-    start_file = save_parameters(start, out / "fit_start.yaml", header=(
-        f"# Start of the demo fit: {TRUTH.name} with {', '.join(FREE)} 30 % off.\n"))  # fmt: skip
+    truth, start = load_parameters(TRUTH), load_parameters(START)
     _step("2. fit the example set (synthetic) from 30 % off", [
-        "fit", str(EXAMPLE), "--params", str(start_file), "--free", ",".join(FREE),
+        "fit", str(EXAMPLE), "--params", str(START), "--free", ",".join(FREE),
         "--config", str(configs / "fit.yaml"), "--out", str(out / "fit"), "--quiet",
     ])  # fmt: skip
 

@@ -14,11 +14,19 @@ from fdident.identify.problem import ShootingProblem
 from fdident.identify.result import FitResult
 from fdident.identify.uncertainty import analyse
 from fdident.model.damper import ModelOptions
-from fdident.parameters import SPECS, ParameterSet, read_yaml_mapping
+from fdident.parameters import NAMES, SPECS, ParameterSet, read_yaml_mapping
 from fdident.simulate import Simulator
 
 HESSIANS = ("gauss-newton", "exact", "limited-memory")
 NEWTON_WARNING = 1e-6  # largest acceptable Radau stage residual at the solution [MPa]
+# Each run's first node is pinned at the periodic state of the parameters simulated; after a
+# fit it is re-simulated at the fitted ones and the fit repeated while it moves by more than
+# REPIN_TOLERANCE [MPa, cm³] (at most MAX_REPINNING times). Measured on the 74-run benchmark
+# from 30 % off: the first re-pinning moved it by 0.62 MPa and lowered the cost; a second,
+# by 2.6 kPa, changed the parameters by < 0.01 %. Without re-pinning, five multi-start fits
+# of the example set ended at costs from 983 to 2330; with it, all at 902.80.
+REPIN_TOLERANCE = 1e-2
+MAX_REPINNING = 3
 
 
 @dataclass
@@ -161,23 +169,34 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
     started = time.perf_counter()
     say = message or (lambda text: None)
     problem = ShootingProblem(runs, start, free, settings, progress=say)
-    say(f"simulating the start through {len(runs)} measured inputs")
-    if settings.integrator == "radau":
-        w0 = problem.initial_guess()  # the fit's own sample map: continuity gaps start at 0
-    else:
-        simulator = Simulator(settings.model_options)  # default tolerances
-        w0 = problem.initial_guess(
-            lambda run: simulator.run_measured(start, run.time, run.displacement, run.frequency,
-                                               input_cutoff=settings.input_cutoff)
-        )  # fmt: skip
-    initial_cost = 0.5 * float(np.sum(w0[problem.index_e] ** 2))
-    solver = _solver(problem, settings, progress, log_file)
+    callback = None if progress is None else _IterationCallback(problem, progress)
+    solver = _solver(problem, settings, callback, log_file)
     n_g = problem.g.shape[0]
-    low, high = problem.bounds(w0)
-    solution = solver(x0=np.clip(w0, low, high), lbx=low, ubx=high,
-                      lbg=np.zeros(n_g), ubg=np.zeros(n_g))  # fmt: skip
-    stats = solver.stats()
-    w = np.asarray(solution["x"]).ravel()
+    theta, iterations, pinned_at = np.zeros(problem.n_free), 0, None
+    for attempt in range(MAX_REPINNING + 1):
+        say(f"simulating {'the start' if attempt == 0 else 'the fit'} through {len(runs)} "
+            "measured inputs")  # fmt: skip
+        w0 = _initial_guess(problem, settings, theta)
+        pinned = problem.first_node_indices()
+        if attempt == 0:
+            initial_cost = 0.5 * float(np.sum(w0[problem.index_e] ** 2))
+        else:
+            moved = float(np.max(np.abs(w0[pinned] - pinned_at)))
+            if moved < REPIN_TOLERANCE:
+                break
+            say(f"re-pinning each run's first node at the fitted parameters (moved {moved:.2g})")
+        if attempt == 1:  # close to the solution: start IPOPT with a small barrier parameter
+            solver = _solver(problem, settings, callback, log_file, resolve=True)
+        low, high = problem.bounds(w0)
+        pinned_at = w0[pinned]
+        solution = solver(x0=np.clip(w0, low, high), lbx=low, ubx=high,
+                          lbg=np.zeros(n_g), ubg=np.zeros(n_g))  # fmt: skip
+        stats = solver.stats()
+        iterations += int(stats["iter_count"])
+        w = np.asarray(solution["x"]).ravel()
+        theta = w[problem.index_theta]
+        if not stats["success"]:
+            break
     analysis = analyse(problem, w)
     if settings.integrator == "radau":
         newton = problem.evaluate(w)[2]  # largest stage residual at the solution [MPa, cm³]
@@ -192,7 +211,7 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
         analysis=analysis,
         status=stats["return_status"],
         success=bool(stats["success"]),
-        iterations=int(stats["iter_count"]),
+        iterations=iterations,
         initial_cost=initial_cost,
         final_cost=float(solution["f"]),
         wall_time=time.perf_counter() - started,
@@ -200,7 +219,21 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
     )
 
 
-def _solver(problem: ShootingProblem, settings: FitSettings, progress, log_file):
+def _initial_guess(problem: ShootingProblem, settings: FitSettings, theta) -> np.ndarray:
+    """Node states, offsets and residuals from simulating the parameters θ."""
+    if settings.integrator == "radau":
+        return problem.initial_guess(theta=theta)  # the fit's own sample map: no gaps at start
+    params = ParameterSet(dict(zip(NAMES, problem.parameter_values(theta), strict=True)))
+    simulator = Simulator(settings.model_options)  # default tolerances
+    return problem.initial_guess(
+        lambda run: simulator.run_measured(params, run.time, run.displacement, run.frequency,
+                                           input_cutoff=settings.input_cutoff),
+        theta=theta,
+    )  # fmt: skip
+
+
+def _solver(problem: ShootingProblem, settings: FitSettings, callback, log_file,
+            resolve: bool = False):  # fmt: skip
     ipopt = {
         "max_iter": settings.max_iter,
         "tol": settings.tol,
@@ -215,6 +248,9 @@ def _solver(problem: ShootingProblem, settings: FitSettings, progress, log_file)
         ipopt["output_file"] = str(log_file)
         ipopt["file_print_level"] = 5
         ipopt["print_level"] = 0
+        ipopt["file_append"] = "yes" if resolve else "no"
+    if resolve:
+        ipopt["mu_init"] = 1e-5
     if settings.integrator == "radau":
         options["jac_g"] = _RadauJacobian(problem)
         # The compiled step has no CasADi derivatives: nothing may ask for them.
@@ -224,8 +260,7 @@ def _solver(problem: ShootingProblem, settings: FitSettings, progress, log_file)
         ipopt["hessian_constant"] = "yes"
     elif settings.hessian == "limited-memory":
         ipopt["hessian_approximation"] = "limited-memory"
-    if progress is not None:
-        callback = _IterationCallback(problem, progress)
+    if callback is not None:  # one callback for every solve: the iterations count on
         options["iteration_callback"] = callback
         options["iteration_callback_ignore_errors"] = False
     nlp = {"x": problem.w, "f": problem.f, "g": problem.g}

@@ -308,8 +308,8 @@ class ShootingProblem:
         # forgotten within the burn-in interval and the gas-volume level is invisible in the
         # force (V_g0 is large), so free they are null directions of the KKT system; a free
         # pilot pressure was driven below the accumulator stop, where its dynamics are stiff,
-        # and IPOPT cycled. (Re-pinning them at the fitted parameters and solving again moved
-        # the parameters by < 0.01 %.)
+        # and IPOPT cycled. The periodic state is that of the parameters simulated, so the fit
+        # re-pins it at the fitted parameters and solves again (fdident.identify.fit).
         pinned = self.first_node_indices()
         low[pinned] = high[pinned] = w0[pinned]
         self.pinned = np.flatnonzero(low == high)
@@ -334,18 +334,20 @@ class ShootingProblem:
             for lay in self.layouts for state in PINNED_FIRST_NODE_STATES
         ])  # fmt: skip
 
-    def initial_guess(self, simulate_run=None) -> np.ndarray:
-        """Node states from simulating the start parameters through each measured input.
+    def initial_guess(self, simulate_run=None, theta=None) -> np.ndarray:
+        """w from simulating the parameters θ (default: the start) through each measured input.
 
         ``simulate_run(run)`` returns a :class:`fdident.simulate.SimulationResult` with
-        states; without it the fit's own sample map simulates (``radau`` only), so the
-        continuity gaps start at zero.
+        states at those parameters; without it the fit's own sample map simulates (``radau``
+        only), so the continuity gaps start at zero.
         """
+        theta = np.zeros(self.n_free) if theta is None else np.asarray(theta, dtype=float)
         w0 = np.zeros(self.n_w)
+        w0[self.index_theta] = theta
         nodes = np.zeros((self.model.n_states, self.n_nodes))
         L = self.samples_per_interval
         if simulate_run is None:
-            simulated = self.simulate(np.zeros(self.n_free))
+            simulated = self.simulate(theta)
         else:
             simulated = []
             for run in self.runs:

@@ -199,3 +199,12 @@ def test_exact_hessian_needs_cvodes():
     with pytest.raises(ConfigError, match="cvodes"):
         FitSettings(hessian="exact").validate()
     FitSettings(hessian="exact", integrator="cvodes").validate()
+
+
+def test_example_fit_start_is_the_generating_set_with_the_demo_parameters_30_percent_off():
+    from fdident.demo import FREE, START, TRUTH
+
+    truth, start = load_parameters(TRUTH), load_parameters(START)
+    for i, name in enumerate(FREE):
+        assert start[name] == pytest.approx(truth[name] * (0.7 if i % 2 else 1.3), rel=1e-9)
+    assert all(start[k] == pytest.approx(truth[k], rel=1e-12) for k in truth if k not in FREE)
