@@ -173,11 +173,11 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
     solver = _solver(problem, settings, callback, log_file)
     n_g = problem.g.shape[0]
     theta, iterations, pinned_at = np.zeros(problem.n_free), 0, None
+    pinned = problem.first_node_indices()
     for attempt in range(MAX_REPINNING + 1):
         say(f"simulating {'the start' if attempt == 0 else 'the fit'} through {len(runs)} "
             "measured inputs")  # fmt: skip
         w0 = _initial_guess(problem, settings, theta)
-        pinned = problem.first_node_indices()
         if attempt == 0:
             initial_cost = 0.5 * float(np.sum(w0[problem.index_e] ** 2))
         else:

@@ -92,14 +92,14 @@ class MultiStart:
             lines[-1] += f"; final costs {min(costs):.6g} … {max(costs):.6g}."
         lines += ["", "| parameter | unit | smallest optimum | largest optimum | spread | "
                   "all inside the best 95 % CI |", "|---|---|---|---|---|---|"]  # fmt: skip
-        best = self.best
-        for name, (low, high, inside) in self.agreement().items():
+        best, agreement = self.best, self.agreement()
+        for name, (low, high, inside) in agreement.items():
             unit = SPECS[name].file_unit
             spread = (high - low) / abs(best.parameters[name]) if best.parameters[name] else 0.0
             lines.append(f"| {name} | {unit} | {from_si(low, unit):.5g} | "
                          f"{from_si(high, unit):.5g} | {100 * spread:.2g} % | "
                          f"{'yes' if inside else '**no**'} |")  # fmt: skip
-        if not all(inside for *_, inside in self.agreement().values()):
+        if not all(inside for *_, inside in agreement.values()):
             lines += [
                 "",
                 "The optima disagree beyond their intervals: the cost has more than one "

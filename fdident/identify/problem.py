@@ -29,7 +29,7 @@ from fdident.identify.radau import RadauStep
 from fdident.identify.scaling import ParameterScaling
 from fdident.model.damper import DamperModel
 from fdident.parameters import NAMES, ParameterSet
-from fdident.simulate import filter_displacement
+from fdident.simulate import SimulationSettings, filter_displacement
 
 PRESSURE_BOUNDS = (1e-3, 60.0)  # node pressures [MPa]
 PINNED_FIRST_NODE_STATES = (0, 1, 2, 3)  # every state of a run's first node
@@ -369,7 +369,8 @@ class ShootingProblem:
         w0[self.index_e] = residual0 / self.force_scale
         return w0
 
-    def simulate(self, theta, steady_tolerance: float = 0.5, max_cycles: int = 60) -> list:
+    def simulate(self, theta, steady_tolerance: float = SimulationSettings.steady_tolerance,
+                 max_cycles: int = SimulationSettings.max_cycles) -> list:  # fmt: skip
         """(states, force [N]) of every run with the fit's sample map at the parameters θ.
 
         Each run starts from the periodic state of its first cycle: the cycle is repeated until
