@@ -60,6 +60,6 @@ def stroke_amplitude(params: ParameterSet) -> float:
 
 def free_names(text: str) -> list[str]:
     """``--free A_CO,k_a`` -> validated list of free-parameter names."""
-    from fdident.identify.fit import check_free
+    from fdident.identify.solve import check_free
 
     return check_free([name.strip() for name in text.split(",") if name.strip()])

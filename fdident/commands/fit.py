@@ -57,8 +57,8 @@ def add_parser(subparsers) -> None:
 
 def run(args) -> int:
     from fdident.analysis.report import heatmap_report
-    from fdident.identify.fit import FitSettings, fit
     from fdident.identify.multistart import latin_hypercube_starts, multistart
+    from fdident.identify.solve import FitSettings, fit
     from fdident.parameters import load_parameters
     from fdident.rig import read_measurements
     from fdident.simulate import Simulator

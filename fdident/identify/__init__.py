@@ -1,12 +1,12 @@
 """Parameter identification: multiple-shooting least squares solved by IPOPT.
 
-``fit(traces, start, free, settings)`` is the orchestrator; the pieces are the
+``fit(traces, start, free, settings)`` (:mod:`.solve`) is the orchestrator; the pieces are the
 parameter scaling (:mod:`.scaling`), the NLP (:mod:`.problem`), the covariance
 and identifiability analysis (:mod:`.uncertainty`), the result with its YAML
 and report (:mod:`.result`), the Radau sample step (:mod:`.radau`, compiled by
 :mod:`.compile`) and multi-start (:mod:`.multistart`).
 """
 
-from fdident.identify.fit import FitSettings, fit
+from fdident.identify.solve import FitSettings, fit
 
 __all__ = ["FitSettings", "fit"]

@@ -112,7 +112,7 @@ def multistart(fit_function, traces, start: ParameterSet, free: list[str], n: in
                seed: int = 0, spread: float = 2.0, settings=None, first: FitResult | None = None,
                message=None, **fit_options) -> MultiStart:  # fmt: skip
     """Fit from ``n`` Latin-hypercube starts (plus ``first``, a fit already made from
-    ``start``). ``fit_function`` is :func:`fdident.identify.fit.fit`."""
+    ``start``). ``fit_function`` is :func:`fdident.identify.solve.fit`."""
     scaling = getattr(settings, "scaling", "log")
     starts = latin_hypercube_starts(start, free, n, seed, spread, scaling)
     results, labels = ([first], ["given"]) if first is not None else ([], [])

@@ -59,7 +59,7 @@ class ShootingProblem:
     free
         Names of the free parameters; all others stay at their start values.
     settings
-        :class:`fdident.identify.fit.FitSettings`.
+        :class:`fdident.identify.solve.FitSettings`.
     """
 
     def __init__(self, runs, start: ParameterSet, free: list[str], settings, progress=None):
@@ -309,7 +309,7 @@ class ShootingProblem:
         # force (V_g0 is large), so free they are null directions of the KKT system; a free
         # pilot pressure was driven below the accumulator stop, where its dynamics are stiff,
         # and IPOPT cycled. The periodic state is that of the parameters simulated, so the fit
-        # re-pins it at the fitted parameters and solves again (fdident.identify.fit).
+        # re-pins it at the fitted parameters and solves again (fdident.identify.solve).
         pinned = self.first_node_indices()
         low[pinned] = high[pinned] = w0[pinned]
         self.pinned = np.flatnonzero(low == high)
