@@ -175,6 +175,7 @@ def assemble(
         "description": meta.description,
         "licence": meta.licence,
         "provenance": meta.provenance,
+        "columns": meta.columns,
         **metadata,
     }
     return Traces(runs=tuple(runs), name=name, metadata=full, warnings=tuple(collected))

@@ -9,6 +9,11 @@ Layout of a measurement folder::
 
 Notes
 -----
+- Column names are matched case-insensitively against the alias table shared
+  with the run-table reader (:data:`fdident.rig.csvfile.CHANNEL_ALIASES`):
+  ``position``, ``stroke``, ``disp`` or ``x`` for the displacement, ``load`` for
+  the force, ``t`` for time, ``v`` for velocity. ``dataset.yaml`` may map other
+  names with a ``columns:`` key.
 - Units are read from the header brackets and converted once with
   :mod:`fdident.units`: any unit of the right dimension is accepted (m, mm; N,
   kN; m/s, mm/s; s, ms ...). A column without a unit is an error.
@@ -33,6 +38,8 @@ from fdident.rig.build import PlanEntry, assemble, raw_run
 from fdident.rig.csvfile import (
     ColumnSpec,
     Table,
+    channel_specs,
+    check_mapped_columns,
     ignored_columns,
     locate_columns,
     numeric_column,
@@ -42,13 +49,8 @@ from fdident.rig.csvfile import (
 from fdident.rig.dataset import DatasetMeta, load_dataset_meta
 from fdident.rig.traces import Traces
 
-#: Source column name -> canonical name, SI unit, required.
-COLUMNS: dict[str, ColumnSpec] = {
-    "time": ColumnSpec(("time",), "s"),
-    "displacement": ColumnSpec(("displacement",), "m"),
-    "velocity": ColumnSpec(("velocity",), "m/s", required=False),
-    "force": ColumnSpec(("force",), "N"),
-}
+#: Canonical channel -> accepted source names, SI unit, required (the shared alias table).
+COLUMNS: dict[str, ColumnSpec] = channel_specs()
 
 #: Columns of ``plan.csv``.
 PLAN_COLUMNS: dict[str, ColumnSpec] = {
@@ -146,7 +148,9 @@ def read_measurements(folder: str | Path, *, stroke: float | None = None) -> Tra
         Or one of its subclasses (MissingColumnError, TimeAxisError, NonFiniteError,
         PlanError, SignalMismatchError, ClippedSignalError, SignConventionError,
         EmptyFileError, EncodingError, RowError), UnitError, ConfigError
-        (dataset.yaml) or StrokeError, naming the file, run and line or column.
+        (dataset.yaml, including its ``columns:`` map) or StrokeError, naming the
+        file, run and line, column or key. A column named by the ``columns:`` map
+        but absent from a file is a MissingColumnError naming the file and the key.
     """
     folder = Path(folder)
     if not folder.is_dir():
@@ -156,6 +160,7 @@ def read_measurements(folder: str | Path, *, stroke: float | None = None) -> Tra
         raise PlanError(f"no {PLAN_FILE} in the measurement folder", file=folder)
     meta = read_dataset_meta(folder)
     entries = plan_entries(read_table(plan_path), "file", PLAN_COLUMNS)
+    columns = channel_specs(meta.columns)
     warnings: list[str] = []
     raws = []
     for file_name, (entry, line) in entries.items():
@@ -167,7 +172,9 @@ def read_measurements(folder: str | Path, *, stroke: float | None = None) -> Tra
                 location=f"line {line}",
             )
         table = read_table(path)
-        raw, index = raw_run(table, Path(file_name).stem, COLUMNS)
+        if meta.columns:
+            check_mapped_columns(table, meta.columns, folder / DATASET_FILE)
+        raw, index = raw_run(table, Path(file_name).stem, columns)
         extra = ignored_columns(table, index)
         if extra:
             warnings.append(f"{path}: ignored columns {extra}")

@@ -50,6 +50,69 @@ class ColumnSpec:
     required: bool = True
 
 
+#: The one table of source names accepted for each canonical channel (compared
+#: case-insensitively), shared by the canonical folder and the run-table readers.
+#: Rig software writes ``position``, ``stroke``, ``disp`` or ``x`` for the
+#: displacement and ``load`` for the force.
+CHANNEL_ALIASES: dict[str, tuple[str, ...]] = {
+    "time": ("time", "t"),
+    "displacement": ("displacement", "position", "stroke", "disp", "x", "stroke_position"),
+    "velocity": ("velocity", "v"),
+    "force": ("force", "load"),
+}
+
+#: SI unit of each canonical channel.
+CHANNEL_UNITS = {"time": "s", "displacement": "m", "velocity": "m/s", "force": "N"}
+
+#: Channels a file may leave out.
+OPTIONAL_CHANNELS = ("velocity",)
+
+
+def channel_specs(renames: Mapping[str, str] | None = None) -> dict[str, ColumnSpec]:
+    """Specs of the four channels, with the aliases of :data:`CHANNEL_ALIASES`.
+
+    Parameters
+    ----------
+    renames
+        Optional map of file column name -> canonical channel (the ``columns:``
+        map of ``dataset.yaml``, already validated). A mapped channel is then
+        found by its mapped name only, and is required.
+    """
+    renames = dict(renames or {})
+    by_target = {target: source for source, target in renames.items()}
+    taken = {source.lower() for source in renames}
+    specs = {}
+    for channel, aliases in CHANNEL_ALIASES.items():
+        if channel in by_target:
+            specs[channel] = ColumnSpec((by_target[channel],), CHANNEL_UNITS[channel])
+        else:
+            free = tuple(alias for alias in aliases if alias not in taken)
+            required = channel not in OPTIONAL_CHANNELS
+            specs[channel] = ColumnSpec(free, CHANNEL_UNITS[channel], required)
+    return specs
+
+
+def check_mapped_columns(table: Table, renames: Mapping[str, str], origin: object) -> None:
+    """Every file column named by a ``columns:`` map is in the table's header.
+
+    Raises
+    ------
+    MissingColumnError
+        Naming the file, the mapped column and the ``columns`` key of ``origin``
+        (the ``dataset.yaml`` that declared it).
+    """
+    names = {cell.name for cell in table.header}
+    for source, target in renames.items():
+        if source.lower() not in names:
+            have = [cell.text for cell in table.header]
+            raise MissingColumnError(
+                f"column {source!r}, mapped to {target!r} by key 'columns' of {origin}, "
+                f"is not in the file; the header has {have}",
+                file=table.path,
+                location=f"header, key 'columns: {source}'",
+            )
+
+
 @dataclass(frozen=True)
 class HeaderCell:
     """One header cell, split into its name and unit (``None`` if no brackets)."""

@@ -11,21 +11,30 @@ Keys (all optional; an absent file means rebound-positive damping force)::
     stroke: {value: 78.6, unit: mm}    # usable amplitude about mid-stroke, checked if given
     provenance: free text              # where the data come from
     licence: MIT                       # licence of the data
+    columns: {Weg: displacement, Kraft: force}  # file column name -> canonical channel
 
 ``gas_force`` is a magnitude: the gas pushes the rod out, which a
 rebound-positive force channel shows as a static force of ``-gas_force``. The
 reader therefore adds it: ``F_damping = F_raw + gas_force`` (after any sign
 conversion). Declaring ``gas_force`` requires ``force: raw``.
+
+``columns`` maps names of the files' header cells (without the unit; compared
+case-insensitively) to the canonical channels ``time``, ``displacement``,
+``velocity``, ``force``, for names the alias table
+(:data:`fdident.rig.csvfile.CHANNEL_ALIASES`) does not know. A mapped channel is
+found by its mapped name only; every file must have it.
 """
 
 from __future__ import annotations
 
+import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 from fdident.errors import ConfigError, UnitError
 from fdident.parameters import read_yaml_mapping
+from fdident.rig.csvfile import CHANNEL_ALIASES
 from fdident.units import to_si
 
 SIGN_CONVENTIONS = ("rebound-positive", "compression-positive")
@@ -40,6 +49,7 @@ KEYS = (
     "stroke",
     "provenance",
     "licence",
+    "columns",
 )
 
 
@@ -66,6 +76,8 @@ class DatasetMeta:
         Usable displacement amplitude about mid-stroke [m], or None.
     provenance, licence
         Free text.
+    columns
+        File column name (as written, without its unit) -> canonical channel, or None.
     """
 
     name: str | None = None
@@ -77,6 +89,7 @@ class DatasetMeta:
     stroke: float | None = None
     provenance: str | None = None
     licence: str | None = None
+    columns: dict[str, str] | None = None
 
     def __post_init__(self) -> None:
         if self.sign_convention not in SIGN_CONVENTIONS:
@@ -149,6 +162,50 @@ def _text(raw: Any, key: str, path: Path) -> str:
     return raw
 
 
+def parse_columns(raw: Any, path: Path | None = None) -> dict[str, str]:
+    """Validate a ``columns:`` map (file column name -> canonical channel).
+
+    Raises
+    ------
+    ConfigError
+        Not a mapping, a name that is not text, an unknown canonical channel,
+        or two file columns mapped to one channel (or one column listed twice,
+        ignoring case); naming the file and the key.
+    """
+    if not isinstance(raw, dict):
+        raise ConfigError(
+            f"columns must be a mapping of file column name to channel, got {raw!r}",
+            file=path,
+            location="key 'columns'",
+        )
+    renames: dict[str, str] = {}
+    for source, target in raw.items():
+        where = f"key 'columns: {source}'"
+        if not isinstance(source, str) or not isinstance(target, str):
+            raise ConfigError(
+                f"column names must be text, got {source!r}: {target!r}", file=path, location=where
+            )
+        name = re.split(r"[\[(]", source, maxsplit=1)[0].strip()  # the unit is not part of it
+        canonical = target.strip().lower()
+        if canonical not in CHANNEL_ALIASES:
+            raise ConfigError(
+                f"unknown channel {target!r}; channels are {list(CHANNEL_ALIASES)}",
+                file=path,
+                location=where,
+            )
+        if name.lower() in {s.lower() for s in renames}:
+            raise ConfigError(f"column {source!r} is mapped twice", file=path, location=where)
+        twice = [s for s, t in renames.items() if t == canonical]
+        if twice:
+            raise ConfigError(
+                f"columns {twice[0]!r} and {source!r} are both mapped to {canonical!r}",
+                file=path,
+                location=where,
+            )
+        renames[name] = canonical
+    return renames
+
+
 def meta_from_mapping(data: dict[str, Any], path: Path | None = None) -> DatasetMeta:
     """Build :class:`DatasetMeta` from a mapping (a parsed ``dataset.yaml``)."""
     unknown = sorted(set(data) - set(KEYS))
@@ -170,6 +227,8 @@ def meta_from_mapping(data: dict[str, Any], path: Path | None = None) -> Dataset
                     location=f"key {key!r}",
                 )
             values[key] = raw
+        elif key == "columns":
+            values[key] = parse_columns(raw, path)
         else:
             values[key] = _text(raw, key, path)
     try:

@@ -8,9 +8,12 @@ Typical of rig software that exports a whole test sequence at once::
 
 Notes
 -----
-- Column names are matched case-insensitively against :data:`COLUMNS` (e.g.
-  ``position`` or ``x`` for displacement, ``t`` for time, ``F`` for force);
-  units may be written ``name [unit]`` or ``name (unit)``.
+- Column names are matched case-insensitively against :data:`COLUMNS`, whose
+  channels come from the alias table shared with the canonical folder reader
+  (:data:`fdident.rig.csvfile.CHANNEL_ALIASES`: e.g. ``position``, ``stroke``,
+  ``disp`` or ``x`` for displacement, ``t`` for time, ``load`` for force);
+  units may be written ``name [unit]`` or ``name (unit)``. A ``columns:`` map in
+  the ``dataset=`` YAML renames further channels.
 - The plan comes either from per-row ``frequency``/``peak_velocity``/``amplitude``
   columns (which must be constant within a run) or from a separate plan CSV
   (``run,frequency [Hz],peak_velocity [m/s],amplitude [mm]``; ``file`` is
@@ -33,6 +36,8 @@ from fdident.rig.build import PlanEntry, assemble, raw_run
 from fdident.rig.csvfile import (
     ColumnSpec,
     Table,
+    channel_specs,
+    check_mapped_columns,
     ignored_columns,
     locate_columns,
     numeric_column,
@@ -42,17 +47,23 @@ from fdident.rig.csvfile import (
 from fdident.rig.dataset import DatasetMeta, load_dataset_meta
 from fdident.rig.traces import Traces
 
-#: Canonical name -> accepted source names, SI unit, required.
-COLUMNS: dict[str, ColumnSpec] = {
+#: Columns beside the four channels: run name and per-row plan values.
+EXTRA_COLUMNS: dict[str, ColumnSpec] = {
     "run": ColumnSpec(("run", "test", "run_name"), None),
-    "time": ColumnSpec(("time", "t"), "s"),
-    "displacement": ColumnSpec(("displacement", "position", "x", "stroke_position"), "m"),
-    "velocity": ColumnSpec(("velocity", "v"), "m/s", required=False),
-    "force": ColumnSpec(("force", "load"), "N"),
     "frequency": ColumnSpec(("frequency", "freq"), "Hz", required=False),
     "peak_velocity": ColumnSpec(("peak_velocity", "v_peak"), "m/s", required=False),
     "amplitude": ColumnSpec(("amplitude", "a"), "m", required=False),
 }
+
+
+def table_columns(renames: dict[str, str] | None = None) -> dict[str, ColumnSpec]:
+    """The run-table columns: the shared channel aliases (``renames`` applied) and the extras."""
+    plan = {key: spec for key, spec in EXTRA_COLUMNS.items() if key != "run"}
+    return {"run": EXTRA_COLUMNS["run"], **channel_specs(renames), **plan}
+
+
+#: Canonical name -> accepted source names, SI unit, required.
+COLUMNS: dict[str, ColumnSpec] = table_columns()
 
 #: Columns of a separate plan file for a run table.
 PLAN_COLUMNS: dict[str, ColumnSpec] = {
@@ -141,8 +152,12 @@ def read_run_table(
     from fdident.rig.canonical import plan_entries
 
     path = Path(path)
+    meta = load_dataset_meta(dataset) if dataset is not None else DatasetMeta()
+    columns = table_columns(meta.columns)
     table = read_table(path)
-    index = locate_columns(table, COLUMNS)
+    if meta.columns:
+        check_mapped_columns(table, meta.columns, dataset)
+    index = locate_columns(table, columns)
     blocks = _run_blocks(table, text_column(table, index["run"]))
     has_plan_columns = [key for key in _PLAN_KEYS if key in index]
     if plan is not None and has_plan_columns:
@@ -160,9 +175,8 @@ def read_run_table(
         raise PlanError(
             f"no plan: the export lacks columns {absent} and no plan file was given", file=path
         )
-    meta = load_dataset_meta(dataset) if dataset is not None else DatasetMeta()
     warnings: list[str] = []
-    whole, _ = raw_run(table, path.stem, COLUMNS)
+    whole, _ = raw_run(table, path.stem, columns)
     raws = [(whole.subset(name, rows), entries[name]) for name, rows in blocks.items()]
     extra = ignored_columns(table, index)
     if extra:

@@ -1,4 +1,5 @@
-"""Signal helpers shared by validation and analysis: derivative, cycles, frequency, amplitude.
+"""Signal helpers shared by validation and analysis: derivative, cycles, frequency, amplitude,
+peak velocity.
 
 Pure functions on numpy arrays (SI units).
 """
@@ -169,3 +170,91 @@ def last_cycle_slice(time: np.ndarray, frequency: float) -> slice:
     tolerance = 1e-9 * max(abs(time[-1]), period)
     first = int(np.searchsorted(time, time[-1] - period - tolerance, side="left"))
     return slice(first, len(time))
+
+
+#: Harmonics of the excitation frequency in the least-squares fit behind
+#: :func:`estimate_peak_velocity` (enough for distorted motion, few enough to
+#: average the noise out).
+PEAK_VELOCITY_HARMONICS = 3
+
+
+def harmonic_design(time: np.ndarray, frequency: float, harmonics: int) -> np.ndarray:
+    """Columns 1, t - mean t, then sin(k w t), cos(k w t) for k = 1..harmonics (w = 2 pi f)."""
+    omega = 2 * np.pi * frequency
+    columns = [np.ones_like(time), time - time.mean()]
+    for k in range(1, harmonics + 1):
+        columns += [np.sin(k * omega * time), np.cos(k * omega * time)]
+    return np.column_stack(columns)
+
+
+def harmonic_peak(
+    time: np.ndarray, signal: np.ndarray, frequency: float, *, derivative: bool, harmonics: int
+) -> float:
+    """Peak |.| over a period of the periodic part of a least-squares harmonic fit.
+
+    Fits a constant, a linear trend and ``harmonics`` harmonics of ``frequency``
+    to ``signal``; returns the largest magnitude of the harmonic part (or of its
+    time derivative if ``derivative``) on a fine grid over one period. Constant
+    and trend are fitted (so drift does not bias the harmonics) but not counted.
+    """
+    design = harmonic_design(time, frequency, harmonics)
+    coefficients, *_ = np.linalg.lstsq(design, signal, rcond=None)
+    omega = 2 * np.pi * frequency
+    phase = np.linspace(0.0, 2 * np.pi, 64 * harmonics, endpoint=False)
+    series = np.zeros_like(phase)
+    for k in range(1, harmonics + 1):
+        a, b = coefficients[2 * k], coefficients[2 * k + 1]  # sin, cos
+        if derivative:
+            series += k * omega * (a * np.cos(k * phase) - b * np.sin(k * phase))
+        else:
+            series += a * np.sin(k * phase) + b * np.cos(k * phase)
+    return float(np.max(np.abs(series)))
+
+
+def estimate_peak_velocity(
+    time: np.ndarray,
+    displacement: np.ndarray,
+    velocity: np.ndarray | None,
+    frequency: float,
+    harmonics: int = PEAK_VELOCITY_HARMONICS,
+    cycles: CycleEstimate | None = None,
+) -> float:
+    """Peak velocity [m/s] of a (near-)sine run, robust to noise in either channel.
+
+    The maximum of noisy samples lies several noise standard deviations above
+    the true peak; a velocity derived from a noisy displacement (2 kHz, small
+    amplitude) is far noisier still. Instead a constant, a trend and
+    ``harmonics`` harmonics of the frequency the displacement shows
+    (:func:`estimate_cycles`, falling back to ``frequency``) are fitted by least
+    squares over the full cycles between its first and last zero crossing, and
+    the peak is read from the fitted periodic part: from the derivative of the
+    displacement fit when ``velocity`` is None (a derived velocity: a pure sine
+    gives 2 pi f A), else from the fit of the measured velocity (so a velocity
+    channel that disagrees with the motion still shows).
+
+    Parameters
+    ----------
+    time
+        Sample times [s].
+    displacement
+        Displacement [m].
+    velocity
+        Measured velocity [m/s], or None to use the displacement.
+    frequency
+        Plan frequency [Hz].
+    harmonics
+        Harmonics fitted (1: a pure sine fit).
+    cycles
+        :func:`estimate_cycles` of the displacement, if already known.
+    """
+    estimate = cycles or estimate_cycles(time, displacement, frequency)
+    shown = estimate.frequency if np.isfinite(estimate.frequency) else frequency
+    rows = (
+        (time >= estimate.start) & (time <= estimate.end)
+        if estimate.cycles >= 1
+        else np.ones(len(time), dtype=bool)
+    )
+    signal = displacement if velocity is None else velocity
+    return harmonic_peak(
+        time[rows], signal[rows], shown, derivative=velocity is None, harmonics=harmonics
+    )

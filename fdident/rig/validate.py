@@ -15,7 +15,7 @@ sampling jitter                  every interval within 1 % of median    warning
 at least one full cycle          >= 1 cycle                             SignalMismatchError
 frequency agrees with plan       within 5 %                             SignalMismatchError
 amplitude agrees with plan       within 15 %                            SignalMismatchError
-peak velocity vs plan            within 30 %                            warning
+peak velocity vs plan            within 30 % (harmonic fit, not max)    warning
 amplitude within stroke          plan and measured amplitude <= stroke  StrokeError
 velocity sign vs d(x)/dt         correlation > 0                        SignConventionError
 force sign vs motion             dissipated energy > 0                  SignConventionError
@@ -38,7 +38,7 @@ from fdident.errors import (
     StrokeError,
     TimeAxisError,
 )
-from fdident.rig.signals import estimate_cycles
+from fdident.rig.signals import estimate_cycles, estimate_peak_velocity
 from fdident.rig.traces import Run
 
 FREQUENCY_TOLERANCE = 0.05
@@ -194,7 +194,9 @@ def check_plan(run: Run, stroke: float | None = None) -> list[str]:
     Frequency within 5 %, amplitude within 15 %, at least one full cycle;
     plan and measured amplitude within ``stroke`` [m] if given. The peak velocity
     is only compared (30 %) and a warning returned: distorted motion can have a
-    peak velocity well above 2 pi f A.
+    peak velocity well above 2 pi f A. It is estimated from a least-squares
+    harmonic fit (:func:`fdident.rig.signals.estimate_peak_velocity`), not from
+    the maximum of noisy (or noisily derived) samples.
 
     Raises
     ------
@@ -232,7 +234,10 @@ def check_plan(run: Run, stroke: float | None = None) -> list[str]:
                     location=where,
                 )
     warnings = []
-    peak = float(np.max(np.abs(run.velocity)))
+    measured_velocity = None if run.velocity_derived else run.velocity
+    peak = estimate_peak_velocity(
+        run.time, run.displacement, measured_velocity, run.frequency, cycles=estimate
+    )
     if abs(peak / run.peak_velocity - 1) > PEAK_VELOCITY_TOLERANCE:
         warnings.append(
             f"{run.name}: measured peak velocity {peak:.4g} m/s differs from the plan "

@@ -109,7 +109,8 @@ def write_measurements(
             (staging / f"{run.name}.csv").write_text(_run_csv(run, meta), encoding="utf-8")
         (staging / PLAN_FILE).write_text(_plan_csv(runs), encoding="utf-8")
         (staging / README_FILE).write_text(readme_text, encoding="utf-8")
-        write_yaml(staging / DATASET_FILE, meta.document())
+        document = {k: v for k, v in meta.document().items() if k != "columns"}
+        write_yaml(staging / DATASET_FILE, document)  # canonical names: no columns map
         if folder.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.old.", dir=folder.parent))
             folder.rename(old / folder.name)

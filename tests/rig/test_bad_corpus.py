@@ -53,6 +53,18 @@ CASES = [
     ("dataset_synthetic_string", errors.ConfigError, "synthetic must be true or false"),
     ("dataset_not_a_mapping", errors.ConfigError, "top level must be a mapping"),
     ("dataset_invalid_yaml", errors.ConfigError, "line 2: invalid YAML"),
+    (
+        "dataset_columns_unknown_channel",
+        errors.ConfigError,
+        "key 'columns: Weg': unknown channel 'stroke_length'",
+    ),
+    (
+        "dataset_columns_duplicate",
+        errors.ConfigError,
+        "key 'columns: Hub': columns 'Weg' and 'Hub' are both mapped to 'displacement'",
+    ),
+    ("dataset_columns_not_a_mapping", errors.ConfigError, "key 'columns': columns must be a"),
+    ("columns_mapped_missing", errors.MissingColumnError, "r1.csv, header, key 'columns: Kraft'"),
     ("tables/run_table_plan_changes_within_run.csv", errors.PlanError, "frequency changes"),
     ("tables/run_table_no_plan.csv", errors.PlanError, "no plan: the export lacks columns"),
     ("tables/run_table_missing_run_column.csv", errors.MissingColumnError, "column 'run'"),

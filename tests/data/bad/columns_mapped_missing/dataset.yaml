@@ -1,0 +1,2 @@
+columns:
+  Kraft: force

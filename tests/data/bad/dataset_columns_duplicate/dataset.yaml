@@ -1,0 +1,3 @@
+columns:
+  Weg: displacement
+  Hub: displacement

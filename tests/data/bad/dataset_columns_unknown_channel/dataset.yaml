@@ -1,0 +1,2 @@
+columns:
+  Weg: stroke_length

@@ -1,0 +1,6 @@
+synthetic: true
+columns:
+  Zeit: time
+  Weg: displacement
+  Geschw: velocity
+  Kraft [N]: force
