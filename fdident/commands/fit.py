@@ -13,7 +13,7 @@ from fdident.commands.common import (
 )
 from fdident.errors import FitError
 from fdident.model.damper import ModelOptions
-from fdident.outputs import progress_printer, staged_output
+from fdident.outputs import check_interrupted, progress_printer, staged_output
 
 
 def add_parser(subparsers) -> None:
@@ -84,13 +84,20 @@ def run(args) -> int:
     def progress(iteration, cost, violation, step):
         say(f"{iteration:5d} {cost:12.6g} {violation:14.3g} {step:10.3g}")
 
+    def fit_unless_interrupted(*fit_args, **fit_kwargs):
+        # IPOPT stops on a signal and returns a failed result; do not go on from it.
+        result = fit(*fit_args, **fit_kwargs)
+        check_interrupted()
+        return result
+
     with staged_output(args.out) as staging:
-        result = fit(traces, start, free, settings, progress=progress,
-                     log_file=staging / "ipopt.log", message=say)  # fmt: skip
+        result = fit_unless_interrupted(traces, start, free, settings, progress=progress,
+                                        log_file=staging / "ipopt.log", message=say)  # fmt: skip
         report = result.report()
         if args.multistart:
-            starts = multistart(fit, traces, start, free, args.multistart, args.seed,
-                                args.spread, settings, first=result, message=say)  # fmt: skip
+            starts = multistart(fit_unless_interrupted, traces, start, free, args.multistart,
+                                args.seed, args.spread, settings, first=result,
+                                message=say)  # fmt: skip
             starts.table().to_csv(staging / "multistart.csv", index=False, float_format="%.8g")
             result = starts.best
             report = result.report() + "\n" + starts.report()
