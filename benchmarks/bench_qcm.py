@@ -9,9 +9,9 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from fdident.model.quarter_car import load_quarter_car
 from fdident.parameters import ParameterSet, load_parameters
-from fdident.ride_study import StudySettings, run_study
+from fdident.ride.config import load_quarter_car
+from fdident.ride.study import StudySettings, run_study
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 

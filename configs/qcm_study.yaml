@@ -1,4 +1,4 @@
-# Quarter-car ride study of the paper (Sec. 2.2 and 3.2), read by fdident.ride_study.
+# Quarter-car ride study of the paper (Sec. 2.2 and 3.2), read by fdident.ride.study.
 # Plain numbers in the units given in each comment; the `fdident qcm` flags override them.
 description: Paper's QCM study, ISO 8608 boundary classes A-B, C-D, E-F at 10/20/30 m/s, 300 m
 roads: [A-B, C-D, E-F]        # ISO 8608 classes (A..H) or class boundaries (A-B..G-H)

@@ -1,5 +1,5 @@
 # Quarter-car model (QCM) of the paper, Tab. 2: a front quarter of a 2,400 kg vehicle,
-# 60:40 front/rear, body natural frequency ~0.7 Hz. Read by fdident.model.quarter_car.
+# 60:40 front/rear, body natural frequency ~0.7 Hz. Read by fdident.ride.config.
 # Values carry their units and are converted to SI once on load; unknown keys are errors.
 description: Tab. 2 quarter car with end stops just inside the damper stroke
 source: fd-damper-paper Tab. 2 (masses, stiffnesses); end stops and tyre law added by fdident

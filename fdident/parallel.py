@@ -6,7 +6,7 @@ three ways give identical results; only the order in which cases *finish* differ
 
 CasADi Functions do not pickle. Functions and items must therefore be plain picklable
 data (settings, parameter values, names), and each worker builds its models itself and
-caches them per process (see :func:`fdident.ride_study.run_case`).
+caches them per process (see :func:`fdident.ride.study.run_case`).
 
 Dask is optional: ``distributed`` is imported only when a scheduler is given.
 """

@@ -2,7 +2,7 @@
 
 Pure functions in :mod:`fdident.analysis.metrics`; the heatmap report that
 simulates every measured run and writes tables and plots in
-:mod:`fdident.analysis.report`.
+:mod:`fdident.analysis.report`; the PNG plots it draws in :mod:`fdident.analysis.plots`.
 """
 
 from fdident.analysis.metrics import (

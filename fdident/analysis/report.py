@@ -112,7 +112,7 @@ def heatmap_report(
     title
         Title of ``report.md`` (default: the data-set name).
     """
-    from fdident.plots import plot_error_heatmap, plot_falloff, plot_loops
+    from fdident.analysis.plots import plot_error_heatmap, plot_falloff, plot_loops
 
     out_dir = Path(out_dir)
     loop_runs = list(loop_runs) if loop_runs is not None else default_loop_runs(traces)

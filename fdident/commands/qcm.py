@@ -48,8 +48,8 @@ def add_parser(subparsers) -> None:
 
 def study_inputs(args: argparse.Namespace):
     """Read and check every input before anything runs or is written."""
-    from fdident.model.quarter_car import load_quarter_car
-    from fdident.ride_study import (
+    from fdident.ride.config import load_quarter_car
+    from fdident.ride.study import (
         load_study_settings,
         parse_roads,
         parse_seeds,
@@ -75,7 +75,7 @@ def study_inputs(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from fdident.ride_study import run_study, write_study
+    from fdident.ride.study import run_study, write_study
 
     params, settings, quarter_car = study_inputs(args)
     say = progress_printer(args.quiet)

@@ -68,7 +68,7 @@ def run(args) -> int:
 
 def write_plots(results, out_dir: Path) -> None:
     """Loop plots (Figs. 12-13) and the force falloff (Fig. 14b) of a simulated plan."""
-    from fdident import plots
+    from fdident.analysis import plots
     from fdident.analysis.metrics import peak_table
 
     by_key = {(e.run.frequency, e.run.peak_velocity): e.result for e in results if e.result}

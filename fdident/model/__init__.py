@@ -1,1 +1,1 @@
-"""Model equations: smoothing primitives, valve laws, the damper and the quarter car."""
+"""Model equations: smoothing primitives, valve laws and the damper."""

@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pandas as pd
 
-from fdident.plots import plot_error_heatmap, plot_falloff, plot_loops
+from fdident.analysis.plots import plot_error_heatmap, plot_falloff, plot_loops
 
 
 def _png_size(path):
@@ -55,7 +55,8 @@ def test_import_fdident_stays_light():
     import subprocess
     import sys
 
-    code = "import sys, fdident, fdident.rig, fdident.analysis, fdident.store, fdident.plots; "
+    code = "import sys, fdident, fdident.rig, fdident.analysis, fdident.analysis.plots, "
+    code += "fdident.store, fdident.ride.plots; "
     code += "print('matplotlib' in sys.modules, 'h5py' in sys.modules)"
     output = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True

@@ -1,7 +1,8 @@
 """Plots of the quarter-car study: Fig. 15 time histories and Fig. 16 bar charts.
 
-matplotlib is imported inside each function (with the Agg backend), so that
-``import fdident`` stays light.
+Drawn like the damper plots (:mod:`fdident.analysis.plots`): matplotlib is imported
+inside each function and the figure has its own Agg canvas, without pyplot, so
+``import fdident`` stays light and a notebook's backend is left alone.
 """
 
 from __future__ import annotations
@@ -10,17 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
+from fdident.analysis.plots import new_figure, save_figure
+
+DPI = 120
 _COLOURS = {"conventional": "tab:blue", "fd": "tab:orange"}
 _LABELS = {"conventional": "conventional damper", "fd": "FD damper"}
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def plot_time_history(
@@ -48,8 +43,8 @@ def plot_time_history(
     pathlib.Path
         The file written.
     """
-    plt = _pyplot()
-    figure, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+    figure = new_figure((8, 6), DPI)
+    top, bottom = figure.subplots(2, 1, sharex=True)
     for damper in ("conventional", "fd"):
         history = histories[damper]
         t = np.asarray(history["time"])
@@ -64,11 +59,7 @@ def plot_time_history(
     for axis in (top, bottom):
         axis.grid(True, alpha=0.3)
         axis.legend(loc="upper right")
-    figure.tight_layout()
-    path = Path(path)
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
-    return path
+    return save_figure(figure, path)
 
 
 def plot_reductions(summary, path: str | Path) -> Path:
@@ -77,7 +68,7 @@ def plot_reductions(summary, path: str | Path) -> Path:
     Parameters
     ----------
     summary
-        :func:`fdident.ride_study.summarise` table (means and standard deviations).
+        :func:`fdident.ride.study.summarise` table (means and standard deviations).
     path
         PNG file to write.
 
@@ -86,7 +77,6 @@ def plot_reductions(summary, path: str | Path) -> Path:
     pathlib.Path
         The file written.
     """
-    plt = _pyplot()
     panels = (
         ("body_acceleration_rms [m/s^2]", "delta_body_acceleration_rms [%]",
          "RMS body acceleration [m/s²]", "(a) body acceleration z̈1"),
@@ -96,7 +86,8 @@ def plot_reductions(summary, path: str | Path) -> Path:
     labels = [f"{road}\n{speed:g} m/s" for road, speed in zip(
         summary["road"], summary["speed [m/s]"], strict=True)]  # fmt: skip
     x = np.arange(len(labels))
-    figure, axes = plt.subplots(2, 1, figsize=(max(8, 0.9 * len(labels)), 8))
+    figure = new_figure((max(8, 0.9 * len(labels)), 8), DPI)
+    axes = figure.subplots(2, 1)
     for axis, (metric, delta, ylabel, title) in zip(axes, panels, strict=True):
         for offset, damper in ((-0.2, "conventional"), (0.2, "fd")):
             column = f"{damper}_{metric}"
@@ -116,8 +107,4 @@ def plot_reductions(summary, path: str | Path) -> Path:
         axis.set_title(f"Fig. 16 style: {title}; δ = (1 − FD/conv.)·100 %")
         axis.legend(loc="upper left")
         axis.grid(True, axis="y", alpha=0.3)
-    figure.tight_layout()
-    path = Path(path)
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
-    return path
+    return save_figure(figure, path)

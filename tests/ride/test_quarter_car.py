@@ -1,4 +1,4 @@
-"""The 2-DOF quarter car (fdident.model.quarter_car) against closed forms and invariants."""
+"""The 2-DOF quarter car (fdident.ride.quarter_car) against closed forms and invariants."""
 
 from __future__ import annotations
 
@@ -9,18 +9,12 @@ import pytest
 
 from fdident.errors import ConfigError
 from fdident.model.damper import DamperModel
-from fdident.model.quarter_car import (
-    LinearDamper,
-    QuarterCar,
-    QuarterCarConfig,
-    QuarterCarParameters,
-    linear_frequency_response,
-    load_quarter_car,
-    single_dof_transmissibility,
-)
-from fdident.roads import synthesize_profile
+from fdident.ride.config import QuarterCarConfig, QuarterCarParameters, load_quarter_car
+from fdident.ride.quarter_car import LinearDamper, QuarterCar
+from fdident.ride.reference import linear_frequency_response, single_dof_transmissibility
+from fdident.ride.roads import synthesize_profile
 
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 TAB2 = QuarterCarParameters()  # 720 kg, 30 kg, 200 kN/m, 15 kN/m
 
 

@@ -48,21 +48,19 @@ C¹ in time (a piecewise-linear road made CVODES take ~3× more steps).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
-from pathlib import Path
-from typing import Any, Protocol
+from dataclasses import dataclass
+from typing import Protocol
 
 import casadi as ca
 import numpy as np
 
-from fdident.errors import ConfigError, FdidentError, SimulationError
+from fdident.errors import ConfigError, SimulationError
 from fdident.model.smooth import ramp
-from fdident.parameters import NAMES, ParameterSet, read_yaml_mapping
-from fdident.units import to_si
+from fdident.parameters import NAMES, ParameterSet
+from fdident.ride.config import QuarterCarConfig
 
 #: Mechanical states of the quarter car, before the damper's own states.
 STATE_NAMES = ("body_displacement", "wheel_displacement", "body_velocity", "wheel_velocity")
-TYRE_LAWS = ("linear", "unilateral")
 
 
 class Damper(Protocol):
@@ -110,206 +108,6 @@ class LinearDamper:
     def stroke(self, params: ParameterSet) -> tuple[float, float]:
         """The configured stroke (x_min, x_max) [m]."""
         return self.stroke_limits
-
-
-# Configuration -------------------------------------------------------------------------------
-
-
-def _check_positive(settings, section: str) -> None:
-    """Raise :class:`ConfigError` naming the first field of a dataclass that is not > 0."""
-    for field in fields(settings):
-        value = getattr(settings, field.name)
-        if not (np.isfinite(value) and value > 0):
-            raise ConfigError(f"{section}.{field.name} must be positive, got {value}")
-
-
-@dataclass(frozen=True)
-class QuarterCarParameters:
-    """Masses and stiffnesses of the quarter car (paper Tab. 2), SI.
-
-    Attributes
-    ----------
-    body_mass
-        Sprung mass M_b [kg] (Tab. 2: 720 kg).
-    wheel_mass
-        Unsprung mass M_w [kg] (Tab. 2: 30 kg).
-    tyre_stiffness
-        Tyre vertical stiffness k_t [N/m] (Tab. 2: 200 kN/m).
-    spring_stiffness
-        Suspension spring stiffness k_s [N/m] (Tab. 2: 15 kN/m).
-    gravity
-        Gravitational acceleration g, for the static tyre load only [m/s²].
-    """
-
-    body_mass: float = 720.0
-    wheel_mass: float = 30.0
-    tyre_stiffness: float = 200e3
-    spring_stiffness: float = 15e3
-    gravity: float = 9.81
-
-    def validate(self) -> None:
-        """Raise :class:`ConfigError` unless every value is finite and positive."""
-        _check_positive(self, "quarter_car")
-
-    @property
-    def static_tyre_load(self) -> float:
-        """(M_b + M_w)·g [N]."""
-        return (self.body_mass + self.wheel_mass) * self.gravity
-
-
-@dataclass(frozen=True)
-class EndStops:
-    """Bump and rebound stops: smooth linear springs just inside the damper's stroke.
-
-    Attributes
-    ----------
-    clearance
-        Distance inside each end of the stroke at which a stop starts to act [m].
-    stiffness
-        Stop stiffness k_stop beyond that point [N/m].
-    smoothing
-        Width w of the smooth ramp [m]: the stop force is 0 at contact and k_stop·(δ − w/2)
-        (before hardening) once δ ≥ w deep.
-    hardening
-        Progression h [-]: at depth δ the stop gives k_stop·δ·(1 + h·(δ/clearance)²), so
-        (1 + h)·k_stop·clearance at the end of the stroke (polyurethane stops stiffen).
-    """
-
-    clearance: float = 0.020
-    stiffness: float = 2e6
-    smoothing: float = 0.0005
-    hardening: float = 9.0
-
-    def validate(self) -> None:
-        """Raise :class:`ConfigError` for non-positive values."""
-        _check_positive(self, "end_stops")
-
-
-@dataclass(frozen=True)
-class SolverSettings:
-    """CVODES settings of the quarter-car integrator.
-
-    Attributes
-    ----------
-    relative_tolerance
-        CVODES ``reltol`` [-].
-    absolute_tolerance
-        CVODES ``abstol``, in state units (m, m/s, MPa, cm³) [-].
-    max_steps
-        Cap on internal steps per output interval (``max_num_steps``).
-    """
-
-    relative_tolerance: float = 1e-6
-    absolute_tolerance: float = 1e-8
-    max_steps: int = 20000
-
-    def validate(self) -> None:
-        """Raise :class:`ConfigError` for non-positive tolerances or step caps."""
-        if not (self.relative_tolerance > 0 and self.absolute_tolerance > 0):
-            raise ConfigError("solver tolerances must be positive")
-        if not (int(self.max_steps) == self.max_steps and self.max_steps > 0):
-            raise ConfigError(f"solver.max_steps must be a positive integer, got {self.max_steps}")
-
-
-@dataclass(frozen=True)
-class QuarterCarConfig:
-    """Everything in a quarter-car file (``configs/qcm_tab2.yaml``)."""
-
-    vehicle: QuarterCarParameters = QuarterCarParameters()
-    end_stops: EndStops = EndStops()
-    tyre: str = "linear"
-    solver: SolverSettings = SolverSettings()
-    source: str = "defaults (Tab. 2)"
-
-    def validate(self) -> None:
-        """Check every part; raise :class:`ConfigError` naming the problem."""
-        self.vehicle.validate()
-        self.end_stops.validate()
-        self.solver.validate()
-        if self.tyre not in TYRE_LAWS:
-            raise ConfigError(f"tyre must be one of {TYRE_LAWS}, got {self.tyre!r}")
-
-
-# (section, key) -> (dataclass field, SI unit) for the value+unit entries of a QCM file.
-_VEHICLE_KEYS = {
-    "body_mass": "kg",
-    "wheel_mass": "kg",
-    "tyre_stiffness": "N/m",
-    "spring_stiffness": "N/m",
-    "gravity": "m/s^2",
-}
-_STOP_KEYS = {"clearance": "m", "stiffness": "N/m", "smoothing": "m", "hardening": "-"}
-_SOLVER_KEYS = {"relative_tolerance", "absolute_tolerance", "max_steps"}
-_TOP_KEYS = {"description", "source", "quarter_car", "end_stops", "tyre", "solver"}
-
-
-def _quantities(section: Any, allowed: dict[str, str], name: str, path: Path) -> dict[str, float]:
-    """Convert a ``{key: {value, unit}}`` section to SI, rejecting unknown keys."""
-    if section is None:
-        return {}
-    if not isinstance(section, dict):
-        raise ConfigError(f"'{name}' must be a mapping", file=path, location=f"key {name!r}")
-    values = {}
-    for key, entry in section.items():
-        where = f"key '{name}.{key}'"
-        if key not in allowed:
-            raise ConfigError(
-                f"unknown key {key!r} (expected one of {sorted(allowed)})",
-                file=path,
-                location=where,
-            )
-        if not isinstance(entry, dict) or set(entry) - {"value", "unit", "note"}:
-            raise ConfigError("entry must be {value: ..., unit: ...}", file=path, location=where)
-        raw = entry.get("value")
-        if isinstance(raw, bool) or not isinstance(raw, int | float):
-            raise ConfigError(f"value {raw!r} is not a number", file=path, location=where)
-        if "unit" not in entry:
-            raise ConfigError(f"missing 'unit' (e.g. {allowed[key]!r})", file=path, location=where)
-        try:
-            values[key] = to_si(float(raw), str(entry["unit"]), allowed[key])
-        except FdidentError as exc:
-            raise ConfigError(exc.message, file=path, location=where) from None
-    return values
-
-
-def load_quarter_car(path: str | Path) -> QuarterCarConfig:
-    """Read a quarter-car file (values with units, converted to SI once).
-
-    Parameters
-    ----------
-    path
-        YAML file with sections ``quarter_car`` (Tab. 2 masses and stiffnesses),
-        ``end_stops``, ``tyre`` (``linear`` or ``unilateral``) and ``solver``.
-
-    Raises
-    ------
-    ConfigError
-        Naming the file and key, for unknown keys, missing or incompatible units,
-        non-numbers and non-positive values.
-    """
-    path = Path(path)
-    data = read_yaml_mapping(path, error=ConfigError)
-    unknown = sorted(set(data) - _TOP_KEYS)
-    if unknown:
-        raise ConfigError(f"unknown key {unknown[0]!r}", file=path, location=f"key {unknown[0]!r}")
-    vehicle = _quantities(data.get("quarter_car"), _VEHICLE_KEYS, "quarter_car", path)
-    stops = _quantities(data.get("end_stops"), _STOP_KEYS, "end_stops", path)
-    solver = data.get("solver") or {}
-    if not isinstance(solver, dict) or set(solver) - _SOLVER_KEYS:
-        extra = sorted(set(solver) - _SOLVER_KEYS) if isinstance(solver, dict) else solver
-        raise ConfigError(f"unknown solver settings {extra}", file=path, location="key 'solver'")
-    config = QuarterCarConfig(
-        vehicle=QuarterCarParameters(**vehicle),
-        end_stops=EndStops(**stops),
-        tyre=str(data.get("tyre", "linear")),
-        solver=SolverSettings(**solver),
-        source=str(path),
-    )
-    try:
-        config.validate()
-    except ConfigError as exc:
-        raise ConfigError(exc.message, file=path) from None
-    return config
 
 
 # The model -----------------------------------------------------------------------------------
@@ -606,7 +404,7 @@ class QuarterCar:
         )
 
     def drive(self, profile, speed: float, distance: float, sample_rate: float, params):
-        """Drive at constant speed over a :class:`fdident.roads.RoadProfile`.
+        """Drive at constant speed over a :class:`fdident.ride.roads.RoadProfile`.
 
         Parameters
         ----------
@@ -651,65 +449,3 @@ def _check_grid(t: np.ndarray, y: np.ndarray, d: np.ndarray) -> float:
     if not (np.all(np.isfinite(y)) and np.all(np.isfinite(d))):
         raise ConfigError("road elevation and velocity must be finite")
     return step
-
-
-# Closed forms (linear damper) ----------------------------------------------------------------
-
-
-def linear_frequency_response(
-    frequency, vehicle: QuarterCarParameters, damping: float
-) -> dict[str, np.ndarray]:
-    """Closed-form steady-state response of the linear quarter car to a sine road.
-
-    From the corrected Eqs. 22–23 with F_d = c_s (ż1 − ż2), in the Laplace domain:
-    (M_b s² + c s + k_s) Z1 = (c s + k_s) Z2 and
-    (M_w s² + c s + k_s + k_t) Z2 = (c s + k_s) Z1 + k_t X0.
-
-    Parameters
-    ----------
-    frequency
-        Road excitation frequencies [Hz].
-    vehicle
-        Masses and stiffnesses.
-    damping
-        c_s [N·s/m].
-
-    Returns
-    -------
-    dict
-        Complex ratios to the road amplitude X0: ``body_displacement`` Z1/X0 [-],
-        ``wheel_displacement`` Z2/X0 [-], ``body_acceleration`` [1/s²] and
-        ``dynamic_tyre_force`` k_t (X0 − Z2)/X0 [N/m].
-    """
-    s = 2j * np.pi * np.asarray(frequency, dtype=float)
-    mb, mw = vehicle.body_mass, vehicle.wheel_mass
-    ks, kt = vehicle.spring_stiffness, vehicle.tyre_stiffness
-    coupling = damping * s + ks
-    body_impedance = mb * s**2 + coupling
-    wheel_impedance = mw * s**2 + coupling + kt
-    body = kt * coupling / (wheel_impedance * body_impedance - coupling**2)
-    wheel = body * body_impedance / coupling
-    return {
-        "body_displacement": body,
-        "wheel_displacement": wheel,
-        "body_acceleration": s**2 * body,
-        "dynamic_tyre_force": kt * (1.0 - wheel),
-    }
-
-
-def single_dof_transmissibility(frequency_ratio, damping_ratio) -> np.ndarray:
-    """Displacement transmissibility |H(jω)| of a base-excited 1-DOF oscillator (Fig. 1).
-
-    |H| = √[(1 + (2ζr)²) / ((1 − r²)² + (2ζr)²)] with r = ω/ω0; at r = √2 every ζ gives
-    |H| = 1 (the invariant point of Sec. 1).
-
-    Parameters
-    ----------
-    frequency_ratio
-        r = ω/ω0 [-].
-    damping_ratio
-        ζ [-].
-    """
-    r = np.asarray(frequency_ratio, dtype=float)
-    two_zeta_r = 2.0 * np.asarray(damping_ratio, dtype=float) * r
-    return np.sqrt((1.0 + two_zeta_r**2) / ((1.0 - r**2) ** 2 + two_zeta_r**2))

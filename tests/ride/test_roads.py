@@ -1,4 +1,4 @@
-"""ISO 8608 spectra and seeded profiles (fdident.roads)."""
+"""ISO 8608 spectra and seeded profiles (fdident.ride.roads)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 from scipy.signal import welch
 
 from fdident.errors import ConfigError
-from fdident.roads import (
+from fdident.ride.roads import (
     BOUNDARY_LEVELS,
     CLASS_LEVELS,
     displacement_psd,

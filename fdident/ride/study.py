@@ -27,10 +27,11 @@ from typing import Any
 import numpy as np
 
 from fdident.errors import ConfigError
-from fdident.model.quarter_car import QuarterCar, QuarterCarConfig, QuarterCarResult
 from fdident.parameters import ParameterSet, read_yaml_mapping
-from fdident.ride import METRIC_UNITS, REDUCTIONS, reductions, run_metrics
-from fdident.roads import DEFAULT_BAND, normalise_road_name, road_level, synthesize_profile
+from fdident.ride.config import QuarterCarConfig
+from fdident.ride.metrics import METRIC_UNITS, REDUCTIONS, reductions, run_metrics
+from fdident.ride.quarter_car import QuarterCar, QuarterCarResult
+from fdident.ride.roads import DEFAULT_BAND, normalise_road_name, road_level, synthesize_profile
 
 #: Dampers a study can compare; the first is compared against the second.
 DAMPER_VARIANTS = ("fd", "conventional")
@@ -262,7 +263,7 @@ def run_case(context: StudyContext, case: Case) -> dict[str, Any]:
     -------
     dict
         ``road``, ``speed``, ``seed``, ``damper``, every metric of
-        :data:`fdident.ride.METRIC_UNITS`, ``wall_time`` [s] and, for the history case,
+        :data:`fdident.ride.metrics.METRIC_UNITS`, ``wall_time`` [s] and, for the history case,
         ``history`` (time, body acceleration, tyre force, suspension travel arrays).
     """
     settings = context.settings
@@ -291,7 +292,7 @@ def run_case(context: StudyContext, case: Case) -> dict[str, Any]:
 
 
 def result_metrics(result: QuarterCarResult) -> dict[str, float]:
-    """:func:`fdident.ride.run_metrics` of a :class:`QuarterCarResult`."""
+    """:func:`fdident.ride.metrics.run_metrics` of a :class:`QuarterCarResult`."""
     x_bump, x_rebound = result.stop_limits
     x_min, x_max = result.stroke
     return run_metrics(
@@ -376,7 +377,7 @@ def paired_table(rows: list[dict[str, Any]]):
     """One row per road × speed × seed: ``fd_<metric>``, ``conventional_<metric>``, deltas.
 
     The ``delta_*`` columns are the Eq. 26/28 reduction factors [%] of
-    :data:`fdident.ride.REDUCTIONS`.
+    :data:`fdident.ride.metrics.REDUCTIONS`.
     """
     import pandas as pd
 
@@ -469,7 +470,7 @@ def write_study(
     written[1].write_text(summary_markdown(result, params_source, qcm_source), encoding="utf-8")
     if not plots:
         return written
-    from fdident.ride_plots import plot_reductions, plot_time_history
+    from fdident.ride.plots import plot_reductions, plot_time_history
 
     written.append(plot_reductions(result.summary, out / "fig16_rms.png"))
     if set(result.histories) >= set(DAMPER_VARIANTS):

@@ -20,7 +20,8 @@ SIZE = (10.0, 5.0)
 DPI = 100
 
 
-def _figure(size: tuple[float, float], dpi: int):
+def new_figure(size: tuple[float, float], dpi: int):
+    """A matplotlib Figure on its own Agg canvas (no pyplot, no backend switch) [in, 1/in]."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -29,7 +30,8 @@ def _figure(size: tuple[float, float], dpi: int):
     return figure
 
 
-def _save(figure, path: str | Path) -> Path:
+def save_figure(figure, path: str | Path) -> Path:
+    """Write ``figure`` as PNG at its own resolution, creating the folder; return the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, format="png", dpi=figure.dpi)
@@ -66,7 +68,7 @@ def plot_error_heatmap(
     """
     inner = table.drop(index="Avg", columns="Avg", errors="ignore")
     values = inner.to_numpy(dtype=float)
-    figure = _figure(size, dpi)
+    figure = new_figure(size, dpi)
     axes = figure.add_subplot()
     finite = values[np.isfinite(values)]
     upper = float(finite.max()) if finite.size else 1.0
@@ -93,7 +95,7 @@ def plot_error_heatmap(
     axes.set_title(title if overall is None else f"{title}; mean {float(overall):.1f} %")
     colour_bar = figure.colorbar(image, ax=axes)
     colour_bar.set_label("δ [%]")
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 def plot_loops(
@@ -122,7 +124,7 @@ def plot_loops(
     size, dpi
         Figure size [in] and resolution [1/in].
     """
-    figure = _figure(size, dpi)
+    figure = new_figure(size, dpi)
     velocity_axes, displacement_axes = figure.subplots(1, 2)
     colours = _colours(list(dict.fromkeys([*model, *(measured or {})])))
     measured_style = {"linestyle": "none", "marker": ".", "markersize": 3}
@@ -142,7 +144,7 @@ def plot_loops(
     velocity_axes.legend(fontsize=7, loc="best")
     if title:
         figure.suptitle(title)
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 def _colours(labels: list) -> dict:
@@ -183,7 +185,7 @@ def plot_falloff(
     decimals
         Peak velocities are rounded to this many decimals to group runs.
     """
-    figure = _figure(size, dpi)
+    figure = new_figure(size, dpi)
     rebound_axes, compression_axes = figure.subplots(1, 2, sharex=True)
     frames = {"model": model, "measured": measured}
     velocities = sorted(
@@ -225,4 +227,4 @@ def plot_falloff(
         axes.grid(True, alpha=0.3)
     rebound_axes.legend(fontsize=7, loc="best")
     figure.suptitle(title)
-    return _save(figure, path)
+    return save_figure(figure, path)
