@@ -115,3 +115,10 @@ class FitError(FdidentError):
 
 class ConvergenceError(FitError):
     """The optimiser stopped without converging."""
+
+
+# Study files ---------------------------------------------------------------------------------
+
+
+class StoreError(FdidentError):
+    """A study file cannot be read or does not have the expected layout."""

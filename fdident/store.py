@@ -30,16 +30,12 @@ from typing import Any
 
 import numpy as np
 
-from fdident.errors import FdidentError
+from fdident.errors import StoreError
 from fdident.parameters import ParameterSet
 from fdident.rig.traces import CHANNELS, Run, Traces
 
 _UNITS = {"time": "s", "displacement": "m", "velocity": "m/s", "force": "N"}
 _RUN_SCALARS = ("frequency", "peak_velocity", "amplitude")
-
-
-class StoreError(FdidentError):
-    """A study file cannot be read or does not have the expected layout."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from fdident import __version__
+from fdident.errors import StoreError
 from fdident.parameters import ParameterSet
 from fdident.rig import read_measurements
-from fdident.store import Result, StoreError, Study, load_study, save_study, study_info
+from fdident.store import Result, Study, load_study, save_study, study_info
 
 MR = Path(__file__).parents[1] / "measurements" / "labcontrol-mr-damper"
 
