@@ -72,8 +72,8 @@ CROSS_CHECK = [(0.05, 101, 172), (0.15, 900, 401), (0.25, 1278, 465), (0.35, 142
 @pytest.mark.parametrize(("velocity", "rebound", "compression"), CROSS_CHECK)
 def test_cross_check_against_independent_implementation(fd, tab1, velocity, rebound, compression):
     r = fd.run_sine(tab1, 1.0, velocity)
-    assert r.peak_rebound_force == pytest.approx(rebound, rel=0.03)
-    assert r.peak_compression_force == pytest.approx(compression, rel=0.03)
+    assert r.peak_rebound_force == pytest.approx(rebound, rel=0.01)
+    assert r.peak_compression_force == pytest.approx(compression, rel=0.01)
 
 
 def test_printed_eq13_force_rises_with_frequency_corrected_falls(tab1):

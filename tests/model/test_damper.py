@@ -61,13 +61,25 @@ def test_oil_volume_balance_closes_at_random_states(tab1, reference):
 
 
 def test_gas_force_term_cancels_static_gas_force(tab1):
-    """Eq. 21: at equal pressures p in every chamber the force is zero for any p."""
+    """Eq. 21: with p_r = p_c = p_g = p the force is zero for any p, not only p_g0.
+
+    The gas volume is chosen so that Eq. 20 gives p_g = p; the same chambers with the gas
+    left at V_g0 (p_g = p_g0) must give the force A_pr·(p_g0 − p), so a force law that
+    dropped or mis-signed the gas term fails.
+    """
     model = DamperModel()
-    for pressure in (0.3, 0.6, 2.0):
-        state = np.array([pressure, pressure, pressure, 0.0])
-        # gas pressure at zero volume change is p_g0; make the chambers match it
-        state = np.array([0.6, 0.6, pressure, 0.0])
-        assert abs(float(model.force(state, 0.0, 0.0, tab1.vector()))) < 1e-6
+    values = tab1.vector()
+    gas = OUTPUT_NAMES.index("gas_pressure")
+    for pressure in (0.3, 0.6, 2.0, 4.0):  # MPa; p_g0 of Tab. 1 is 0.6 MPa
+        volume_change = tab1["V_g0"] * ((tab1["p_g0"] / (pressure * 1e6)) ** (1 / tab1["n"]) - 1)
+        state = np.array([pressure, pressure, pressure, volume_change * 1e6])  # MPa, cm³
+        outputs = np.asarray(model.outputs(state, 0.0, 0.0, values)).ravel()
+        assert outputs[gas] == pytest.approx(pressure * 1e6, rel=1e-12)
+        assert abs(float(model.force(state, 0.0, 0.0, values))) < 1e-6
+        at_rest_gas = np.array([pressure, pressure, pressure, 0.0])
+        expected = tab1["A_pr"] * (tab1["p_g0"] - pressure * 1e6)
+        force = float(model.force(at_rest_gas, 0.0, 0.0, values))
+        assert force == pytest.approx(expected, rel=1e-9, abs=1e-6)
 
 
 def test_unknown_options_are_refused():
