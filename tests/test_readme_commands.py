@@ -1,8 +1,10 @@
 """Every ``fdident`` command of the README's CLI tour runs (so the README cannot rot).
 
 Outputs are redirected into a temporary folder; the two optimisations are capped (the
-fit at 3 IPOPT iterations, the peak fit at 20 evaluations), so for them only exit codes 0
-(converged) and 1 (did not converge) count as working commands.
+fit at 3 IPOPT iterations, the peak fit at 20 evaluations) to keep the test short. Capped,
+neither converges (the fit starts 30 % off, the peak fit needs more than 20 evaluations), and
+an optimisation that stops unconverged exits with code 1 by design (it still writes its
+report): so ``fit`` and ``fit-peaks`` must exit 1 here, every other command 0.
 """
 
 from __future__ import annotations
@@ -39,7 +41,6 @@ def test_readme_command_runs(command, tmp_path, monkeypatch):
     monkeypatch.chdir(ROOT)
     argv = shlex.split(command)[1:]
     argv[argv.index("--out") + 1] = str(tmp_path / "out")
-    capped = {"fit", "fit-peaks"}
     if argv[0] == "fit":
         config = tmp_path / "fit.yaml"
         config.write_text("max_iter: 3\n", encoding="utf-8")
@@ -50,5 +51,5 @@ def test_readme_command_runs(command, tmp_path, monkeypatch):
     if argv[0] == "fit-peaks":
         argv += ["--max-evaluations", "20"]
     code = main([*argv, "--quiet"] if argv[0] not in ("heatmap",) else argv)
-    assert code in ((0, 1) if argv[0] in capped else (0,))
+    assert code == (1 if argv[0] in ("fit", "fit-peaks") else 0)
     assert (tmp_path / "out").is_dir()

@@ -56,7 +56,7 @@ def test_frequency_tolerance_is_five_percent(sine_run):
 
 def test_amplitude_tolerance_is_fifteen_percent(sine_run):
     run = sine_run()
-    check_plan(run.__class__(**{**vars(run), "amplitude": run.amplitude * 1.14}))
+    assert check_plan(run.__class__(**{**vars(run), "amplitude": run.amplitude * 1.14})) == []
     with pytest.raises(SignalMismatchError, match="tolerance 15 %"):
         check_plan(run.__class__(**{**vars(run), "amplitude": run.amplitude * 1.2}))
 
@@ -76,7 +76,7 @@ def test_fewer_than_one_cycle(sine_run):
 
 def test_stroke(sine_run):
     run = sine_run()
-    check_plan(run, stroke=run.amplitude * 1.01)
+    assert check_plan(run, stroke=run.amplitude * 1.01) == []
     with pytest.raises(StrokeError, match="exceeds the stroke"):
         check_plan(run, stroke=run.amplitude * 0.99)
 
@@ -89,18 +89,21 @@ def test_peak_velocity_far_from_plan_warns(sine_run):
 
 def test_signs(sine_run):
     run = sine_run()
-    check_signs(run)
+    check_signs(run)  # raises or returns nothing; the whole validator must not warn either
+    assert validate_run(run) == []
     with pytest.raises(SignConventionError, match="velocity"):
         check_signs(run.__class__(**{**vars(run), "velocity": -run.velocity}))
     with pytest.raises(SignConventionError, match="generates energy"):
         check_signs(run.__class__(**{**vars(run), "force": -run.force}))
     offset = run.__class__(**{**vars(run), "force": run.force - 500.0})  # static force is fine
     check_signs(offset)
+    assert validate_run(offset) == []
 
 
 def test_clipping(sine_run):
     run = sine_run(rate=1000.0)
     check_clipping(run)
+    assert validate_run(run) == []
     limit = 0.9 * run.force.max()
     clipped = run.__class__(**{**vars(run), "force": np.minimum(run.force, limit)})
     with pytest.raises(ClippedSignalError, match="clipped at its maximum"):
