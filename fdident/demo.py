@@ -4,6 +4,7 @@
 2. fit the bundled (synthetic) example set from a start 30 % off;
 3. heatmap of the example set with the fitted parameters;
 4. quarter-car study of the fitted damper, FD vs conventional, on a small road set.
+5. the fitted damper as an FMI 3.0 FMU (out/fit/damper.fmu).
 
 Run as ``python -m fdident.demo --out out``.
 """
@@ -64,6 +65,11 @@ def main(argv: list[str] | None = None) -> int:
         "--seeds", "0", "--distance", "200", "--out", str(out / "qcm"), "--quiet",
     ])  # fmt: skip
 
+    _step("5. export the fitted damper as an FMI 3.0 FMU", [
+        "export-fmu", "--params", str(fitted), "--out", str(out / "fit" / "damper.fmu"),
+        "--quiet",
+    ])  # fmt: skip
+
     fitted_params = load_parameters(fitted)
     print("\nfitted vs generating parameters of the example set:")
     for name in FREE:
@@ -76,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     for path in sorted(out.rglob("*")):
         if (
             path.is_file()
-            and path.suffix in (".yaml", ".md", ".png", ".csv")
+            and path.suffix in (".yaml", ".md", ".png", ".csv", ".fmu")
             and not path.parent.name.endswith("traces")
         ):
             print(f"  {path.relative_to(out)}")

@@ -122,3 +122,14 @@ class ConvergenceError(FitError):
 
 class StoreError(FdidentError):
     """A study file cannot be read or does not have the expected layout."""
+
+
+# Export --------------------------------------------------------------------------------------
+
+
+class ExportError(FdidentError):
+    """A model cannot be exported (output path, FMI headers, compilation)."""
+
+
+class CompilerNotFoundError(ExportError):
+    """No C compiler is available to build a binary FMU."""
