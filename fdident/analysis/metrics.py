@@ -1,5 +1,9 @@
 """Force metrics of one run: peaks, relative error (Eq. 24), RMS error, dissipated energy.
 
+Measured peaks for Eq. 24 are read robustly by default (:func:`robust_peak_forces`:
+the recorded cycles phase-averaged, low-passed without lag, the force offset
+removed); the maximum of the raw samples (:func:`peak_forces`) stays available.
+
 Pure functions on arrays (SI, rebound positive), plus :func:`compare_run`,
 which applies them to a measured run and a simulation of it, and the tables
 built from many comparisons (``errors.csv``, the Tab. 4 layout).
@@ -8,7 +12,7 @@ built from many comparisons (``errors.csv``, the Tab. 4 layout).
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -78,6 +82,169 @@ def peak_forces(force: np.ndarray) -> tuple[float, float]:
     return float(force.max()), float(-force.min())
 
 
+#: How a peak force for Eq. 24 is read: ``robust`` (phase-averaged, zero-phase
+#: low-passed, offset removed) or ``raw`` (the maximum of the last cycle's samples).
+PEAK_METHODS = ("robust", "raw")
+
+#: Harmonics of the excitation frequency kept by the robust peak estimate (the
+#: zero-phase low-pass of :func:`phase_average`).
+PEAK_HARMONICS = 12
+
+
+def periodic_window(time: np.ndarray, frequency: float) -> slice:
+    """Index slice of the whole periods at the end of a record: ``[t_end - m/f, t_end]``.
+
+    ``m`` is the largest number of whole periods the record spans.
+    """
+    time = np.asarray(time, dtype=float)
+    step = float(np.median(np.diff(time)))
+    periods = max(int(np.floor((time[-1] - time[0] + step) * frequency + 1e-9)), 1)
+    first = int(np.searchsorted(time, time[-1] + step - periods / frequency - 1e-9 * step))
+    return slice(max(first, 0), len(time))
+
+
+def harmonic_count(samples_per_period: float, harmonics: int = PEAK_HARMONICS) -> int:
+    """Harmonics the low-pass keeps: ``harmonics``, but below a quarter of the sampling rate."""
+    return max(1, min(int(harmonics), int(samples_per_period // 4)))
+
+
+def harmonic_basis(phase: np.ndarray, harmonics: int) -> np.ndarray:
+    """Columns 1, cos(k phase), sin(k phase) for k = 1..harmonics (phase [rad])."""
+    k = np.arange(1, harmonics + 1)
+    angles = np.outer(phase, k)
+    return np.column_stack([np.ones_like(phase), np.cos(angles), np.sin(angles)])
+
+
+def periodic_fit(
+    time: np.ndarray, force: np.ndarray, frequency: float, harmonics: int = PEAK_HARMONICS
+) -> tuple[np.ndarray, float, int]:
+    """Least-squares periodic curve through every sample of the record's whole periods.
+
+    Returns the coefficients of :func:`harmonic_basis` (phase measured from the
+    first sample of :func:`periodic_window`), that sample's time [s] and the
+    number of harmonics kept (:func:`harmonic_count`).
+    """
+    time = np.asarray(time, dtype=float)
+    rows = periodic_window(time, frequency)
+    t, f = time[rows], np.asarray(force, dtype=float)[rows]
+    per_period = 1.0 / (frequency * float(np.median(np.diff(time))))
+    count = harmonic_count(per_period, harmonics)
+    basis = harmonic_basis(2 * np.pi * frequency * (t - t[0]), count)
+    coefficients, *_ = np.linalg.lstsq(basis, f, rcond=None)
+    return coefficients, float(t[0]), count
+
+
+def phase_average(
+    time: np.ndarray, force: np.ndarray, frequency: float, harmonics: int = PEAK_HARMONICS
+) -> tuple[np.ndarray, np.ndarray]:
+    """The recorded cycles averaged at the same phase, low-passed without lag.
+
+    A least-squares fit of a constant and the first ``harmonics`` harmonics of
+    ``frequency`` (fewer at low sampling rates, :func:`harmonic_count`) to every
+    sample of the whole periods at the end of the record
+    (:func:`periodic_window`, :func:`periodic_fit`). Fitting one periodic curve
+    to all cycles averages them at equal phase, whatever the number of samples
+    per period; dropping the higher harmonics is a low-pass that is symmetric in
+    time (zero phase, no lag, the peak stays where it is).
+
+    Returns
+    -------
+    phase, curve
+        ``phase`` [rad] on 0..2 pi (16 points per sample of a period) and the
+        fitted force there [N].
+    """
+    coefficients, _, count = periodic_fit(time, force, frequency, harmonics)
+    per_period = 1.0 / (frequency * float(np.median(np.diff(np.asarray(time, dtype=float)))))
+    phase = np.linspace(0.0, 2 * np.pi, int(16 * np.ceil(per_period)), endpoint=False)
+    return phase, harmonic_basis(phase, count) @ coefficients
+
+
+def robust_peak_forces(
+    time: np.ndarray,
+    force: np.ndarray,
+    frequency: float,
+    *,
+    offset: float = 0.0,
+    harmonics: int = PEAK_HARMONICS,
+) -> tuple[float, float]:
+    """Peak rebound and compression force [N] for Eq. 24, robust to noise.
+
+    The maximum of noisy samples lies 2-3 noise standard deviations above the
+    true peak, and further out the more samples there are. Here the peaks are
+    read from :func:`phase_average` (all recorded cycles averaged at equal
+    phase, low-passed without lag) after removing the sensor's force ``offset``
+    [N] (e.g. the per-run offset a fit estimated): F = F_recorded - offset.
+    """
+    _, curve = phase_average(time, force, frequency, harmonics)
+    curve = curve - offset
+    return float(curve.max()), float(-curve.min())
+
+
+def series_peaks(
+    series: Any, frequency: float, method: str = "robust", offset: float = 0.0
+) -> tuple[float, float]:
+    """Peak rebound and compression force [N] of a run or simulation, read by ``method``.
+
+    ``"robust"``: :func:`robust_peak_forces` over the whole periods at the end of
+    the record; ``"raw"``: :func:`peak_forces` of the last full cycle (offset
+    removed too).
+    """
+    if method not in PEAK_METHODS:
+        raise ValueError(f"peak method {method!r} is not one of {list(PEAK_METHODS)}")
+    if method == "raw":
+        rebound, compression = peak_forces(last_cycle(series, frequency).force)
+        return rebound - offset, compression + offset
+    return robust_peak_forces(series.time, series.force, frequency, offset=offset)
+
+
+def noise_floor(
+    time: np.ndarray,
+    force: np.ndarray,
+    frequency: float,
+    sigma: float,
+    method: str = "robust",
+    *,
+    draws: int = 20,
+    seed: int = 0,
+) -> tuple[float, float]:
+    """Mean Eq. 24 error [%] (rebound, compression) that noise alone gives, by simulation.
+
+    The δ of a perfect model: a noise-free force (the periodic fit of the
+    record with every harmonic the sampling resolves) is compared, peak for peak,
+    with itself plus white noise of ``sigma`` [N] (e.g.
+    :func:`fdident.analysis.noise.estimate_noise`), each peak read by ``method``
+    as in :func:`series_peaks`; the mean over ``draws`` seeded draws.
+    """
+    time = np.asarray(time, dtype=float)
+    per_period = 1.0 / (frequency * float(np.median(np.diff(time))))
+    coefficients, start, count = periodic_fit(time, force, frequency, int(per_period // 2))
+    clean = harmonic_basis(2 * np.pi * frequency * (time - start), count) @ coefficients
+    series = _Series(time, clean)
+    truth = series_peaks(series, frequency, method)
+    rng = np.random.default_rng(seed)
+    errors = []
+    for _ in range(draws):
+        noisy = _Series(time, clean + rng.normal(0.0, sigma, time.size))
+        peaks = series_peaks(noisy, frequency, method)
+        errors.append(relative_error(np.array(truth), np.array(peaks)))
+    mean = np.mean(errors, axis=0)
+    return float(mean[0]), float(mean[1])
+
+
+@dataclass(frozen=True)
+class _Series:
+    """A force record for :func:`series_peaks` (displacement and velocity unused)."""
+
+    time: np.ndarray
+    force: np.ndarray
+
+    @property
+    def displacement(self) -> np.ndarray:
+        return np.zeros_like(self.time)
+
+    velocity = displacement
+
+
 def relative_error(measured: Any, simulated: Any) -> Any:
     """Relative error, Eq. 24: delta = |F_exp - F_sim| / |F_exp| * 100 [%].
 
@@ -143,8 +310,10 @@ class RunComparison:
     simulated_energy: float
 
 
-def compare_run(run: Any, simulated: Any) -> RunComparison:
-    """Compare a measured run with its simulation over the last full cycle.
+def compare_run(
+    run: Any, simulated: Any, *, peaks: str = "robust", offset: float = 0.0
+) -> RunComparison:
+    """Compare a measured run with its simulation: peaks (Eq. 24), RMS and energy.
 
     Parameters
     ----------
@@ -153,6 +322,14 @@ def compare_run(run: Any, simulated: Any) -> RunComparison:
     simulated
         A simulation of it on the same time grid (``time``, ``displacement``,
         ``velocity``, ``force``).
+    peaks
+        How the peaks are read (:func:`series_peaks`), the same way for the
+        measurement and the simulation: ``"robust"`` (default; every recorded
+        cycle phase-averaged, low-passed without lag) or ``"raw"`` (the maximum
+        of the last full cycle's samples).
+    offset
+        Force offset of the measurement [N] (F_recorded = F + offset), removed
+        from its peaks, RMS error and energy.
 
     Raises
     ------
@@ -164,9 +341,10 @@ def compare_run(run: Any, simulated: Any) -> RunComparison:
             "simulation is not on the time grid of the measurement", location=f"run {run.name!r}"
         )
     measured_cycle = last_cycle(run, run.frequency)
+    measured_cycle = replace(measured_cycle, force=measured_cycle.force - offset)
     simulated_cycle = last_cycle(simulated, run.frequency)
-    measured = peak_forces(measured_cycle.force)
-    model = peak_forces(simulated_cycle.force)
+    measured = series_peaks(run, run.frequency, peaks, offset)
+    model = series_peaks(simulated, run.frequency, peaks)
     return RunComparison(
         name=run.name,
         frequency=run.frequency,

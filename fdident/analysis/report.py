@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import shutil
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -16,11 +16,15 @@ import pandas as pd
 
 from fdident import __version__
 from fdident.analysis.metrics import (
+    PEAK_METHODS,
     compare_run,
     comparison_frame,
     error_table,
     last_cycle,
+    noise_floor,
 )
+from fdident.analysis.noise import estimate_noise
+from fdident.errors import ConfigError
 from fdident.rig.traces import Run, Traces
 
 #: Files a report folder holds.
@@ -44,6 +48,12 @@ class Report:
         One row per run (the ``errors.csv`` table).
     rebound_table, compression_table
         The Tab. 4 layout of δ rebound and δ compression [%].
+    floor
+        One row per run: ``noise_sigma [N]`` (estimated from the data),
+        ``noise_method``, and ``floor_rebound [%]``, ``floor_compression [%]``:
+        the mean δ (Eq. 24) the noise alone gives with the peak reading used.
+    peaks
+        How the peaks were read (``robust`` or ``raw``).
     files
         Paths written, by file name.
     """
@@ -52,6 +62,8 @@ class Report:
     rebound_table: pd.DataFrame
     compression_table: pd.DataFrame
     files: dict[str, Path]
+    floor: pd.DataFrame | None = None
+    peaks: str = "robust"
 
 
 def default_loop_runs(traces: Traces, count: int = 3) -> list[str]:
@@ -87,6 +99,8 @@ def heatmap_report(
     *,
     loop_runs: Sequence[str] | None = None,
     title: str | None = None,
+    peaks: str = "robust",
+    offsets: Mapping[str, float] | None = None,
 ) -> Report:
     """Simulate each run through its measured displacement, compare and write the report.
 
@@ -111,6 +125,14 @@ def heatmap_report(
         Names of the runs whose loops are plotted (default: :func:`default_loop_runs`).
     title
         Title of ``report.md`` (default: the data-set name).
+    peaks
+        How peaks are read for Eq. 24 (:func:`fdident.analysis.metrics.series_peaks`):
+        ``"robust"`` (default: all recorded cycles phase-averaged, low-passed
+        without lag) or ``"raw"`` (maximum of the last cycle's samples).
+    offsets
+        Force offset per run name [N] (F_recorded = F + offset), e.g. the
+        offsets a fit estimated; removed from the measured force. Runs not
+        named have none.
     """
     from fdident.analysis.plots import plot_error_heatmap, plot_falloff, plot_loops
 
@@ -118,13 +140,23 @@ def heatmap_report(
     loop_runs = list(loop_runs) if loop_runs is not None else default_loop_runs(traces)
     for name in loop_runs:
         traces[name]  # raises KeyError early for an unknown run
+    if peaks not in PEAK_METHODS:
+        raise ConfigError(f"peaks {peaks!r} is not one of {list(PEAK_METHODS)}", location="peaks")
+    offsets = dict(offsets or {})
+    unknown = sorted(set(offsets) - set(traces.names))
+    if unknown:
+        raise ConfigError(f"offsets name unknown runs {unknown}", location="offsets")
     simulations = {run.name: simulate_run(run) for run in traces}
-    comparisons = [compare_run(run, simulations[run.name]) for run in traces]
+    comparisons = [
+        compare_run(run, simulations[run.name], peaks=peaks, offset=offsets.get(run.name, 0.0))
+        for run in traces
+    ]
     errors = comparison_frame(comparisons)
+    floor = floor_frame(traces, peaks)
     rebound_table = error_table(errors, "delta_rebound [%]")
     compression_table = error_table(errors, "delta_compression [%]")
 
-    def peaks(kind: str) -> pd.DataFrame:
+    def peak_frame(kind: str) -> pd.DataFrame:
         return pd.DataFrame(
             {
                 "frequency [Hz]": errors["frequency [Hz]"],
@@ -138,12 +170,13 @@ def heatmap_report(
     staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
     try:
         errors.to_csv(staging / "errors.csv", index=False, float_format="%.6g")
-        plot_error_heatmap(
-            rebound_table, staging / "heatmap_rebound.png", title="δ rebound (Eq. 24)"
-        )
-        plot_error_heatmap(
-            compression_table, staging / "heatmap_compression.png", title="δ compression (Eq. 24)"
-        )
+        for kind, table in (("rebound", rebound_table), ("compression", compression_table)):
+            plot_error_heatmap(
+                table,
+                staging / f"heatmap_{kind}.png",
+                title=f"δ {kind} (Eq. 24, {peaks} peaks; noise floor "
+                f"{floor[f'floor_{kind} [%]'].mean():.2f} %)",
+            )
         model_loops = {
             _label(traces[n]): last_cycle(simulations[n], traces[n].frequency) for n in loop_runs
         }
@@ -151,8 +184,10 @@ def heatmap_report(
             _label(traces[n]): last_cycle(traces[n], traces[n].frequency) for n in loop_runs
         }
         plot_loops(staging / "loops.png", model_loops, measured_loops, title="Model vs measurement")
-        plot_falloff(staging / "falloff.png", peaks("simulated"), peaks("measured"))
-        summary = _summary(traces, params, errors, rebound_table, compression_table, title)
+        plot_falloff(staging / "falloff.png", peak_frame("simulated"), peak_frame("measured"))
+        summary = _summary(
+            traces, params, errors, rebound_table, compression_table, title, floor, peaks, offsets
+        )
         (staging / "report.md").write_text(summary, encoding="utf-8")
         out_dir.mkdir(parents=True, exist_ok=True)
         files = {}
@@ -162,10 +197,58 @@ def heatmap_report(
             files[name] = target
     finally:
         shutil.rmtree(staging, ignore_errors=True)
-    return Report(errors, rebound_table, compression_table, files)
+    return Report(errors, rebound_table, compression_table, files, floor, peaks)
 
 
-def _summary(traces, params, errors, rebound_table, compression_table, title) -> str:
+def floor_frame(traces: Traces, peaks: str = "robust") -> pd.DataFrame:
+    """Per run: force noise estimated from the data and the noise floor of Eq. 24 [%].
+
+    The floor is the mean δ a perfect model would show, given that noise and
+    the peak reading ``peaks`` (:func:`fdident.analysis.metrics.noise_floor`).
+    """
+    rows = []
+    for run in traces:
+        noise = estimate_noise(run)
+        rebound, compression = noise_floor(run.time, run.force, run.frequency, noise.sigma, peaks)
+        rows.append((run.name, run.frequency, run.peak_velocity, noise.sigma, noise.method,
+                     rebound, compression))  # fmt: skip
+    columns = ["run", "frequency [Hz]", "peak_velocity [m/s]", "noise_sigma [N]",
+               "noise_method", "floor_rebound [%]", "floor_compression [%]"]  # fmt: skip
+    return pd.DataFrame(rows, columns=columns)
+
+
+def _floor_lines(errors: pd.DataFrame, floor: pd.DataFrame, peaks: str, offsets) -> list[str]:
+    fast = floor["peak_velocity [m/s]"] >= 0.15
+    how = {
+        "robust": "every recorded cycle phase-averaged at the plan frequency and low-passed "
+        "without lag (harmonic least-squares fit), the same reading for model and measurement",
+        "raw": "the maximum and minimum of the last full cycle's samples",
+    }[peaks]
+    lines = [
+        f"Peaks ({peaks}): {how}; force offsets removed: "
+        + (f"{len(offsets)} runs (from the fit)" if offsets else "none given")
+        + ".",
+        "",
+        f"- force noise estimated from the data: median σ "
+        f"{floor['noise_sigma [N]'].median():.3g} N "
+        f"({', '.join(sorted(set(floor['noise_method'])))})",
+        f"- noise floor of δ (a perfect model, this noise, {peaks} peaks): rebound "
+        f"{floor['floor_rebound [%]'].mean():.2f} %, compression "
+        f"{floor['floor_compression [%]'].mean():.2f} % (mean over runs)",
+    ]
+    if fast.any():
+        lines.append(
+            f"- for v ≥ 0.15 m/s: floor rebound "
+            f"{floor.loc[fast, 'floor_rebound [%]'].mean():.2f} %, compression "
+            f"{floor.loc[fast, 'floor_compression [%]'].mean():.2f} %; measured "
+            f"mean δ rebound {errors.loc[fast.to_numpy(), 'delta_rebound [%]'].mean():.2f} %, "
+            f"compression {errors.loc[fast.to_numpy(), 'delta_compression [%]'].mean():.2f} %"
+        )
+    return lines + [""]
+
+
+def _summary(traces, params, errors, rebound_table, compression_table, title, floor, peaks,
+             offsets) -> str:  # fmt: skip
     source = getattr(params, "source", None)
     synthetic = traces.metadata.get("synthetic")
     kind = {True: "synthetic", False: "measured"}.get(synthetic, "not stated")
@@ -180,9 +263,9 @@ def _summary(traces, params, errors, rebound_table, compression_table, title) ->
         f"- parameters: {source or 'not stated'}",
         f"- fdident {__version__}",
         "",
-        "Peaks are taken from the last full cycle of each run; "
         "δ = |F_exp − F_sim| / F_exp · 100 % (Eq. 24).",
         "",
+        *_floor_lines(errors, floor, peaks, offsets),
         f"- mean δ rebound: {errors['delta_rebound [%]'].mean():.2f} %, "
         f"max {errors['delta_rebound [%]'].max():.2f} %",
         f"- mean δ compression: {errors['delta_compression [%]'].mean():.2f} %, "

@@ -1,12 +1,19 @@
 """``fdident heatmap``: model vs measurement, relative-error heatmaps, loops and falloff.
 
     fdident heatmap MEASUREMENTS_DIR --params FITTED.yaml --out DIR [--option name=value ...]
+                    [--peaks robust|raw]
 
 Simulates every run of the measurement folder through its measured
 displacement with the given parameters and writes ``DIR/errors.csv``,
 ``DIR/heatmap_rebound.png``, ``DIR/heatmap_compression.png``, ``DIR/loops.png``,
 ``DIR/falloff.png`` and ``DIR/report.md``. The data and parameters are
 validated before anything is simulated; on any error nothing is written.
+
+Peaks for Eq. 24 are read robustly by default (every recorded cycle
+phase-averaged, low-passed without lag); ``--peaks raw`` takes the maximum of
+the last cycle's samples. The per-run force offsets a fit estimated
+(``fit.force_offsets_N`` of a fitted YAML) are removed from the measured force
+when the YAML's ``fit.data_hash`` matches the data (or it records none).
 """
 
 from __future__ import annotations
@@ -52,8 +59,32 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar="RUN",
         help="run names whose loops are plotted (default: lowest, middle, highest frequency)",
     )
+    parser.add_argument(
+        "--peaks",
+        choices=("robust", "raw"),
+        default="robust",
+        help="how measured and simulated peaks are read for Eq. 24 (default robust)",
+    )
     parser.set_defaults(run=run)
     return parser
+
+
+def fitted_offsets(path: Path, data_hash: str) -> tuple[dict[str, float], str | None]:
+    """Per-run force offsets [N] recorded in a fitted YAML, and a note if they are not used.
+
+    Read from ``fit.force_offsets_N``; used only when ``fit.data_hash`` is absent
+    or equals ``data_hash`` (the offsets belong to the data they were fitted to).
+    """
+    from fdident.parameters import read_yaml_mapping
+
+    fit = read_yaml_mapping(path, error=ConfigError).get("fit") or {}
+    offsets = fit.get("force_offsets_N") or {}
+    if not isinstance(offsets, dict) or not offsets:
+        return {}, None
+    recorded = fit.get("data_hash")
+    if recorded and recorded != data_hash:
+        return {}, f"{path}: force offsets not used, they were fitted to other data (data hash)"
+    return {str(name): float(value) for name, value in offsets.items()}, None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -70,14 +101,21 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(
                 f"unknown run {name!r}; runs are {list(traces.names)}", location="--loops"
             )
+    offsets, note = fitted_offsets(args.params, traces.data_hash())
+    offsets = {name: value for name, value in offsets.items() if name in traces.names}
     simulate_run = measured_run_simulator(simulator, params)
-    report = heatmap_report(traces, params, args.out, simulate_run, loop_runs=args.loops)
-    for warning in traces.warnings:
+    report = heatmap_report(
+        traces, params, args.out, simulate_run, loop_runs=args.loops, peaks=args.peaks,
+        offsets=offsets,
+    )  # fmt: skip
+    for warning in [*traces.warnings, *([note] if note else [])]:
         print(f"warning: {warning}")
     rebound = report.errors["delta_rebound [%]"].mean()
     compression = report.errors["delta_compression [%]"].mean()
+    floor = report.floor
     print(
-        f"{len(traces)} runs: mean δ rebound {rebound:.2f} %, compression {compression:.2f} %; "
-        f"wrote {args.out}"
+        f"{len(traces)} runs ({args.peaks} peaks): mean δ rebound {rebound:.2f} %, compression "
+        f"{compression:.2f} % (noise floor {floor['floor_rebound [%]'].mean():.2f} % / "
+        f"{floor['floor_compression [%]'].mean():.2f} %); wrote {args.out}"
     )
     return 0

@@ -1,0 +1,80 @@
+"""The force noise level estimated from the data, against the known noise of synthetic runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from fdident.analysis.noise import estimate_noise, robust_sigma, trimmed_sigma
+from fdident.parameters import load_parameters
+from fdident.plan import TestPlan
+from fdident.synth import synthesize
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+PLAN = TestPlan.grid([1.0, 5.0, 10.0, 15.0], [0.05, 0.25, 1.0], name="noise")
+SEEDS = (0, 1, 2, 3)
+
+
+@pytest.fixture(scope="module")
+def truth():
+    return load_parameters(CONFIGS / "paper_fig9_fit.yaml")
+
+
+def _ratios(params, cycles, method="auto"):
+    """Estimated / true σ per run (the synthetic σ is 1 % of the clean run's peak |force|)."""
+    clean, _ = synthesize(params, PLAN, noise=0.0, displacement_noise=0.0, cycles=cycles)
+    sigma = {run.name: 0.01 * np.max(np.abs(run.force)) for run in clean}
+    ratios: dict[str, list[float]] = {}
+    for seed in SEEDS:
+        traces, _ = synthesize(params, PLAN, noise=0.01, seed=seed, force_offset=5.0, cycles=cycles)
+        for run in traces:
+            estimate = estimate_noise(run, method=method)
+            ratios.setdefault(run.name, []).append(estimate.sigma / sigma[run.name])
+    return clean, sigma, ratios
+
+
+def test_robust_scales_of_gaussian_values():
+    values = np.random.default_rng(0).normal(3.0, 2.0, 20000)
+    assert robust_sigma(values) == pytest.approx(2.0, rel=0.03)
+    assert trimmed_sigma(values)[0] == pytest.approx(2.0, rel=0.02)
+    spiked = values.copy()
+    spiked[:200] = 1e3  # 1 % outliers (valve corners) do not count as noise
+    assert trimmed_sigma(spiked)[0] == pytest.approx(2.0, rel=0.03)
+
+
+def test_cycle_spread_within_15_percent_over_1_to_15_hz(truth):
+    clean, sigma, ratios = _ratios(truth, cycles=2)
+    assert len(ratios) == 11  # 1 Hz at 1 m/s is beyond the stroke
+    for name, values in ratios.items():
+        assert np.mean(values) == pytest.approx(1.0, abs=0.15), (name, values)
+        assert all(0.6 < v < 1.4 for v in values), (name, values)
+    for run in clean:  # the sharp valve corners of a noise-free run are not noise
+        estimate = estimate_noise(run)
+        assert estimate.method == "cycle-spread"
+        assert estimate.sigma < 0.35 * sigma[run.name], run.name
+
+
+def test_high_pass_when_fewer_than_two_cycles(truth):
+    _, _, ratios = _ratios(truth, cycles=1)
+    for name, values in ratios.items():
+        frequency = float(name.split("Hz")[0][1:])
+        if frequency <= 5.0:  # at 1 kHz the force of faster runs has content near Nyquist
+            assert np.mean(values) == pytest.approx(1.0, abs=0.15), (name, values)
+        assert np.mean(values) < 1.6, (name, values)
+
+
+def test_methods_and_white_noise_on_a_sine():
+    rng = np.random.default_rng(4)
+    time = np.arange(0, 3.0, 1e-3)
+    force = 800 * np.sin(2 * np.pi * 2.0 * time) + rng.normal(0, 5.0, time.size)
+    run = SimpleNamespace(time=time, force=force, frequency=2.0)
+    spread = estimate_noise(run)
+    assert spread.method == "cycle-spread" and spread.sigma == pytest.approx(5.0, rel=0.08)
+    assert spread.relative_error < 0.03
+    high = estimate_noise(run, method="high-pass")
+    assert high.sigma == pytest.approx(5.0, rel=0.08)
+    with pytest.raises(ValueError, match="method"):
+        estimate_noise(run, method="fft")

@@ -1,0 +1,116 @@
+"""Honest peaks for Eq. 24: at the exact synthetic truth, δ drops to the noise floor."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from fdident.analysis.metrics import (
+    compare_run,
+    noise_floor,
+    peak_forces,
+    phase_average,
+    robust_peak_forces,
+    series_peaks,
+)
+from fdident.analysis.report import floor_frame, heatmap_report
+from fdident.commands.common import measured_run_simulator
+from fdident.parameters import load_parameters
+from fdident.plan import load_plan
+from fdident.simulate import Simulator
+from fdident.synth import synthesize
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+
+
+def test_phase_average_of_a_noisy_sine_with_offset():
+    rng = np.random.default_rng(1)
+    time = np.arange(0, 2.0, 1e-3)  # 2 cycles at 1 Hz; 3.7 Hz: not a whole number of samples
+    for frequency in (1.0, 3.7):
+        clean = 1000 * np.sin(2 * np.pi * frequency * time) + 200 * np.sin(
+            4 * np.pi * frequency * time
+        )
+        force = clean + 12.0 + rng.normal(0, 10.0, time.size)
+        rebound, compression = robust_peak_forces(time, force, frequency, offset=12.0)
+        raw = peak_forces(force)
+        assert rebound == pytest.approx(clean.max(), abs=6.0)
+        assert compression == pytest.approx(-clean.min(), abs=6.0)
+        assert raw[0] - 12.0 > clean.max() + 10.0  # the raw maximum is biased upward
+        phase, curve = phase_average(time, force - 12.0, frequency)
+        assert phase.size == curve.size and np.argmax(curve) != 0
+    series = SimpleNamespace(time=time, force=force, displacement=time, velocity=time)
+    assert series_peaks(series, 3.7, "raw", offset=12.0)[0] == pytest.approx(
+        peak_forces(force[-271:])[0] - 12.0, abs=1e-9
+    )
+    with pytest.raises(ValueError, match="peak method"):
+        series_peaks(series, 3.7, "median")
+
+
+@pytest.fixture(scope="module")
+def at_truth():
+    """Fig. 9 set, example plan, 1 % noise, compared with its own generating parameters."""
+    params = load_parameters(CONFIGS / "paper_fig9_fit.yaml")
+    plan = load_plan(CONFIGS / "example_plan.yaml")
+    simulate = measured_run_simulator(Simulator(), params)
+    out = {}
+    for rate in (1000.0, 10000.0):
+        traces, _ = synthesize(params, plan, noise=0.01, seed=3, force_offset=5.0, sample_rate=rate)
+        offsets = traces.metadata["force_offsets"]
+        simulations = {run.name: simulate(run) for run in traces}
+        out[rate] = (params, traces, simulations, offsets)
+    return out
+
+
+def _mean_delta(traces, simulations, offsets, peaks):
+    rows = [
+        compare_run(run, simulations[run.name], peaks=peaks, offset=offsets[run.name])
+        for run in traces
+        if run.peak_velocity >= 0.15
+    ]
+    return np.mean([r.delta_rebound for r in rows]), np.mean([r.delta_compression for r in rows])
+
+
+@pytest.mark.slow
+def test_delta_at_the_truth_drops_to_the_noise_floor(at_truth):
+    floors = {}
+    for rate, (_, traces, simulations, offsets) in at_truth.items():
+        raw = _mean_delta(traces, simulations, offsets, "raw")
+        robust = _mean_delta(traces, simulations, offsets, "robust")
+        assert min(raw) > 1.0  # the raw maximum: ~1.5-4 %
+        assert max(robust) < 0.75  # well under 1 %
+        assert all(r < w / 2 for r, w in zip(robust, raw, strict=True))
+        fast = [run for run in traces if run.peak_velocity >= 0.15]
+        columns = ["floor_rebound [%]", "floor_compression [%]"]
+        floors[rate] = {
+            peaks: float(np.mean(floor_frame(fast, peaks)[columns].to_numpy()))
+            for peaks in ("raw", "robust")
+        }
+        print(rate, "raw", raw, "robust", robust, "floors", floors[rate])
+    # the raw floor grows with the sampling rate (more noisy samples near the peak) ...
+    assert floors[10000.0]["raw"] > 1.2 * floors[1000.0]["raw"]
+    # ... the robust one does not (more samples average out)
+    assert floors[10000.0]["robust"] <= floors[1000.0]["robust"]
+    assert floors[1000.0]["robust"] < floors[1000.0]["raw"] / 3
+
+
+@pytest.mark.slow
+def test_heatmap_report_prints_the_floor_and_takes_offsets(at_truth, tmp_path):
+    params, traces, simulations, offsets = at_truth[1000.0]
+    report = heatmap_report(
+        traces, params, tmp_path / "out", lambda run: simulations[run.name], offsets=offsets
+    )
+    assert report.peaks == "robust"
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert "noise floor of δ" in text and "force offsets removed: 9 runs" in text
+    errors = pd.read_csv(tmp_path / "out" / "errors.csv")
+    fast = errors["peak_velocity [m/s]"] >= 0.15
+    assert errors.loc[fast, "delta_rebound [%]"].mean() < 0.5
+    raw = heatmap_report(
+        traces, params, tmp_path / "raw", lambda run: simulations[run.name], peaks="raw"
+    )
+    assert raw.errors["delta_compression [%]"].mean() > errors["delta_compression [%]"].mean()
+    assert noise_floor(traces[0].time, traces[0].force, traces[0].frequency, 0.0) == (0.0, 0.0)
