@@ -3,11 +3,8 @@ interval: 0.02            # shooting-interval length [s]
 samples_per_cycle: 0      # residual budget per cycle (0 = every sample)
 force_offset: true        # fit a force-sensor offset per run [N]
 input_cutoff: 100.0       # zero-phase low-pass of the measured displacement [Hz]
-hessian: gauss-newton     # gauss-newton (lifted) | limited-memory | exact (cvodes only)
-integrator: radau         # radau (Radau IIA per sample, compiled) | cvodes
-elements_per_sample: 2    # Radau elements per sample
-newton_iterations: 8      # damped Newton steps per element
-compile: true             # compile the Radau step to C (cached)
+hessian: gauss-newton     # gauss-newton (lifted) | limited-memory
+elements_per_sample: 2    # Radau IIA elements per sample, each solved to convergence
 scaling: log              # log | affine
 max_iter: 150
 tol: 1.0e-6

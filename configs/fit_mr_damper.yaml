@@ -4,5 +4,4 @@
 interval: 0.2
 input_cutoff: 40.0
 max_iter: 150
-newton_iterations: 16     # 10 ms samples: 8 steps left a stage residual of 0.008 MPa at the fitted orifices
 model_options: {variant: conventional}

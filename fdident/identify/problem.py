@@ -2,10 +2,9 @@
 
 Per run, shooting nodes every L samples carry the damper state as NLP variables;
 each interval is integrated through the *measured* displacement (linear between
-samples) and continuity constraints close the gaps. ``radau`` (default): a fixed-step
-Radau IIA map per sample compiled to C, whose sensitivities (implicit-function theorem,
-:mod:`fdident.identify.radau`) assemble the constraint Jacobian directly; ``cvodes``:
-CVODES per interval, Jacobian by CasADi's forward sensitivities. The residuals are
+samples) and continuity constraints close the gaps. The integration is the converged
+Radau IIA sample map of :mod:`fdident.identify.radau` (compiled C), whose sensitivities
+(implicit-function theorem) assemble the constraint Jacobian directly. The residuals are
 lifted (Gauss-Newton in lifted form, see ``docs/model.md``): each residual e_k is an NLP
 variable with
 
@@ -24,8 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from fdident.errors import FitError
-from fdident.identify.compile import compiled
-from fdident.identify.radau import RadauStep
+from fdident.identify.radau import RadauMap
 from fdident.identify.scaling import ParameterScaling
 from fdident.model.damper import DamperModel
 from fdident.parameters import NAMES, ParameterSet
@@ -128,41 +126,9 @@ class ShootingProblem:
         free_values = dict(zip(self.free, self.scaling.to_physical(theta), strict=True))
         return [free_values.get(k, self.start[k]) for k in NAMES]
 
-    def parameter_vector(self, theta) -> ca.MX:
-        """The full model parameter vector with the free entries taken from θ (symbolic)."""
-        return ca.vertcat(*self._parameters(theta))
-
     def parameter_values(self, theta) -> np.ndarray:
         """The full model parameter vector at numeric θ."""
         return np.array(self._parameters(theta))
-
-    def _cvodes_intervals(self) -> ca.Function:
-        m, s, L = self.model, self.settings, self.samples_per_interval
-        u = ca.SX.sym("u", 3)
-        dae = {"x": m.state, "u": u, "p": m.p, "ode": u[2] * m.rhs(m.state, u[0], u[1], m.p)}
-        # BDF orders above 2 are not A-stable; at order 3-5 CVODES failed its error test on the
-        # lightly damped accumulator mode from IPOPT's node states.
-        options = {"abstol": s.atol, "reltol": s.rtol, "max_num_steps": s.max_num_steps,
-                   "max_order": 2}  # fmt: skip
-        # Output grid 1..L, never t0 (CasADi issue 4383: wrong joint sensitivities with t0).
-        grid = np.arange(1.0, L + 1.0)
-        step = ca.integrator("interval", "cvodes", dae, 0.0, grid, options)
-        # p (input 2) is shared by every interval: passed once, not repeated.
-        return step.map("intervals", "thread", self.n_nodes, [2], [],
-                        {"max_num_threads": s.threads})  # fmt: skip
-
-    def _radau_intervals(self) -> ca.Function:
-        """(nodes, S0, u, p) -> (states, sensitivities, Newton residuals) of every interval."""
-        s = self.settings
-        self.step = RadauStep(self.model, [NAMES.index(k) for k in self.free],
-                              s.elements_per_sample, s.newton_iterations)  # fmt: skip
-        step = self.step.sensitivity
-        if s.compile:
-            step = compiled(step, progress=self._progress)
-        self._step_function = step
-        interval = step.mapaccum("interval", self.samples_per_interval, [0, 1], [0, 1])
-        return interval.map("intervals", "thread", self.n_nodes, [3], [],
-                            {"max_num_threads": s.threads})  # fmt: skip
 
     def _build(self):
         n_x, L = self.model.n_states, self.samples_per_interval
@@ -170,48 +136,35 @@ class ShootingProblem:
         offsets = ca.MX.sym("offset", self.n_offsets)
         nodes = ca.MX.sym("nodes", n_x, self.n_nodes)
         e = ca.MX.sym("e", self.n_residuals)
-        p = self.parameter_vector(theta)
-
-        if self.settings.integrator == "radau":
-            self._intervals = self._radau_intervals()
-            self._seed = np.tile(np.eye(n_x, self.step.n_directions), self.n_nodes)
-            xf = self._intervals(nodes, ca.DM(self._seed), ca.DM(self.inputs), p)[0]
-        else:
-            self._intervals = self._cvodes_intervals()
-            xf = self._intervals(x0=nodes, p=p, u=ca.DM(self.inputs))["xf"]  # (n_x, L·n_nodes)
+        s = self.settings
+        self.map = RadauMap(self.model, [NAMES.index(k) for k in self.free],
+                            s.elements_per_sample, s.threads, self._progress)  # fmt: skip
 
         # Continuity: node j+1 of a run equals the end of interval j.
         self._pairs = np.array([lay.first_node + j for lay in self.layouts
                                 for j in range(lay.n_nodes - 1)], dtype=int)  # fmt: skip
         self._pair_ends = self._pairs * L + L - 1
-        continuity = ca.vec(nodes[:, list(self._pairs + 1)] - xf[:, list(self._pair_ends)])
-        # Residual samples: state columns in xf, and which run each belongs to.
+        # Residual samples: state columns of the integrated samples, and each one's run.
         self._residual_columns = np.concatenate(
             [lay.first_node * L + lay.residual_samples - 1 for lay in self.layouts]
         )
         self._residual_runs = np.repeat(np.arange(len(self.layouts)), self._lengths())
-        states = xf[:, list(self._residual_columns)]
-        force_map = self.model.force.map("forces", "serial", self.n_residuals, [1, 2, 3], [])
-        force = force_map(states, 0, 0, p).T
-        model_force = force + (offsets[list(self._residual_runs)] if self.n_offsets else 0)
         self._measured = np.concatenate([lay.force for lay in self.layouts])
-        residual = (model_force - ca.DM(self._measured)) / self.force_scale - e
 
         self.w = ca.vertcat(theta, offsets, ca.vec(nodes), e)
-        self.g = ca.vertcat(continuity, residual)
         self.n_continuity = n_x * len(self._pairs)
-        self.f = 0.5 * ca.sumsqr(e)
+        self.n_g = self.n_continuity + self.n_residuals
         self.index_theta = slice(0, self.n_free)
         self.index_offsets = slice(self.n_free, self.n_free + self.n_offsets)
         start_nodes = self.n_free + self.n_offsets
         self.index_nodes = slice(start_nodes, start_nodes + n_x * self.n_nodes)
         self.index_e = slice(self.index_nodes.stop, self.index_nodes.stop + self.n_residuals)
         self.n_w = self.index_e.stop
-        self.residual_function = ca.Function(
-            "residual", [self.w], [model_force, ca.DM(self._measured)]
-        )
-        if self.settings.integrator == "radau":
-            self._jacobian_pattern()
+        self._jacobian_pattern()
+        self.constraints = _Constraints(self)
+        self.constraint_jacobian = _ConstraintJacobian(self)
+        self.g = self.constraints(self.w)
+        self.f = 0.5 * ca.sumsqr(e)
 
     # Constraint Jacobian from the Radau sensitivities ----------------------------------------
 
@@ -239,7 +192,7 @@ class ShootingProblem:
         cols = np.concatenate([np.asarray(b).ravel() for _, b in blocks])
         self._order = np.lexsort((rows, cols))  # column-major (CSC) order
         colind = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=self.n_w))])
-        self.jacobian_sparsity = ca.Sparsity(self.g.shape[0], self.n_w, colind.tolist(),
+        self.jacobian_sparsity = ca.Sparsity(self.n_g, self.n_w, colind.tolist(),
                                              rows[self._order].tolist())  # fmt: skip
         x, p = self.model.state, self.model.p
         force = self.model.force(x, 0, 0, p)
@@ -247,25 +200,33 @@ class ShootingProblem:
         force_sens = ca.Function("force_sens", [x, p], [
             force, ca.jacobian(force, x), ca.jacobian(force, p)[:, free_index]
         ])  # fmt: skip
+        self._force_sens_function = force_sens
         self._force_sens = force_sens.map("forces", "serial", self.n_residuals, [1], [])
+        self._force_maps: dict[int, ca.Function] = {}
+        self._force_sens_maps: dict[int, ca.Function] = {}
 
-    def evaluate(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        """Constraints g(w), the Jacobian nonzeros (CSC order) and the largest Newton residual."""
+    def evaluate(self, w: np.ndarray, jacobian: bool = True):
+        """Constraints g(w), the Jacobian nonzeros (CSC order; None without ``jacobian``) and
+        the largest stage residual left by the sample map [MPa, cm³]."""
         n_x, n_f = self.model.n_states, self.n_free
         theta = w[self.index_theta]
         p = self.parameter_values(theta)
         nodes = w[self.index_nodes].reshape(n_x, self.n_nodes, order="F")
-        xf, sens, newton = self._intervals(nodes, self._seed, self.inputs, p)
-        xf = np.asarray(xf)
-        sens = np.asarray(sens).reshape(n_x, -1, n_x + n_f)  # (n_x, sample, direction)
+        xf, sens, newton = self.map.run(nodes, self.inputs, p, sensitivities=jacobian)
+        states = xf[:, self._residual_columns]
+        offsets = w[self.index_offsets][self._residual_runs] if self.n_offsets else 0.0
+        continuity = nodes[:, self._pairs + 1] - xf[:, self._pair_ends]
+        if not jacobian:
+            force = self._forces(states, p)
+            residual = (force + offsets - self._measured) / self.force_scale - w[self.index_e]
+            return np.concatenate([continuity.ravel(order="F"), residual]), None, newton.max()
         slope = self.scaling.derivative(theta)
         end_sens = sens[:, self._pair_ends, :].transpose(1, 0, 2)  # (P, n_x, dir)
-        force, dfdx, dfdp = (np.asarray(a) for a in self._force_sens(
-            xf[:, self._residual_columns], p))  # fmt: skip
+        force, dfdx, dfdp = (np.asarray(a) for a in self._force_sens(states, p))
+        force = force.ravel()
         dfdx = dfdx.reshape(self.n_residuals, n_x)  # rows of the mapped (1 x n_x) blocks
         dfdp = dfdp.reshape(self.n_residuals, n_f)
-        res_sens = sens[:, self._residual_columns, :]  # (n_x, R, dir)
-        df = np.einsum("ri,ird->rd", dfdx, res_sens)
+        df = np.einsum("ri,ird->rd", dfdx, sens[:, self._residual_columns, :])
         scale = self.force_scale
         values = [
             np.ones((len(self._pairs), n_x)),
@@ -278,25 +239,69 @@ class ShootingProblem:
         if self.n_offsets:
             values.append(np.full(self.n_residuals, 1.0 / scale))
         values = np.concatenate([v.ravel() for v in values])[self._order]
-        continuity = nodes[:, self._pairs + 1] - xf[:, self._pair_ends]
-        offsets = w[self.index_offsets][self._residual_runs] if self.n_offsets else 0.0
-        residual = (force.ravel() + offsets - self._measured) / scale - w[self.index_e]
+        residual = (force + offsets - self._measured) / scale - w[self.index_e]
         g = np.concatenate([continuity.ravel(order="F"), residual])
-        return g, values, float(np.max(np.asarray(newton)))
+        return g, values, float(newton.max())
 
     def jacobian(self, w: np.ndarray) -> sp.csc_matrix:
         """∂g/∂w at ``w`` as a sparse matrix."""
-        if self.settings.integrator == "radau":
-            _, values, _ = self.evaluate(w)
-            sparsity = self.jacobian_sparsity
-            return sp.csc_matrix((values, sparsity.row(), sparsity.colind()),
-                                 shape=sparsity.shape)  # fmt: skip
-        jac = ca.Function("jac_g", [self.w], [ca.jacobian(self.g, self.w)])(w)
-        rows, cols = jac.sparsity().get_triplet()
-        return sp.csc_matrix((np.asarray(jac.nonzeros()), (rows, cols)), shape=jac.shape)
+        _, values, _ = self.evaluate(w)
+        sparsity = self.jacobian_sparsity
+        return sp.csc_matrix((values, sparsity.row(), sparsity.colind()), shape=sparsity.shape)
+
+    def model_forces(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Model force with its run's offset, and measured force, at the residual samples [N]."""
+        g = self.evaluate(w, jacobian=False)[0]
+        residual = g[self.n_continuity :] + w[self.index_e]
+        return self._measured + residual * self.force_scale, self._measured
+
+    def single_shooting(self, theta, offsets, starts: np.ndarray, jacobian: bool = True):
+        """Residuals (scaled, as ``e``) of every run simulated in one piece from ``starts``.
+
+        ``starts`` (n_x, n_runs) are the runs' first-node states (the pinned ones). Returns the
+        residuals and, with ``jacobian``, their derivative with respect to [θ, offsets].
+        """
+        n_x, L, n_f = self.model.n_states, self.samples_per_interval, self.n_free
+        p = self.parameter_values(theta)
+        residual = np.empty(self.n_residuals)
+        jac = np.zeros((self.n_residuals, n_f + self.n_offsets)) if jacobian else None
+        slope = self.scaling.derivative(theta)
+        for members in self._run_groups().values():
+            n_samples = self.layouts[members[0]].n_nodes * L
+            inputs = np.hstack([self.inputs[:, self.layouts[i].first_node * L :][:, :n_samples]
+                                for i in members])  # fmt: skip
+            states, sens, _ = self.map.run(starts[:, members], inputs, p, jacobian)
+            for k, i in enumerate(members):
+                lay = self.layouts[i]
+                columns = k * n_samples + lay.residual_samples - 1
+                force, dfdx, dfdp = (np.asarray(a) for a in
+                                     self._force_sensitivity(states[:, columns], p))  # fmt: skip
+                offset = offsets[i] if self.n_offsets else 0.0
+                residual[lay.residual_slice] = (force.ravel() + offset - lay.force) / self.force_scale
+                if jacobian:
+                    dfdx = dfdx.reshape(-1, n_x)
+                    d_theta = np.einsum("ri,ird->rd", dfdx, sens[:, columns, n_x:])
+                    d_theta += dfdp.reshape(-1, n_f)
+                    jac[lay.residual_slice, :n_f] = d_theta * slope / self.force_scale
+                    if self.n_offsets:
+                        jac[lay.residual_slice, n_f + i] = 1.0 / self.force_scale
+        return residual, jac
+
+    def _run_groups(self) -> dict[int, list[int]]:
+        groups: dict[int, list[int]] = {}
+        for i, lay in enumerate(self.layouts):
+            groups.setdefault(lay.n_nodes, []).append(i)
+        return groups
+
+    def _force_sensitivity(self, states, p):
+        n = states.shape[1]
+        mapped = self._force_sens_maps.get(n)
+        if mapped is None:
+            mapped = self._force_sens_maps[n] = self._force_sens_function.map(n)
+        return mapped(states, p)
 
     def bounds(self, w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Variable bounds; ``w0`` pins each run's first gas-volume state (see below)."""
+        """Variable bounds; ``w0`` pins each run's first node (see below)."""
         low, high = np.full(self.n_w, -np.inf), np.full(self.n_w, np.inf)
         low[self.index_theta], high[self.index_theta] = self.scaling.bounds()
         peak = max(float(np.max(np.abs(lay.force))) for lay in self.layouts)
@@ -334,27 +339,15 @@ class ShootingProblem:
             for lay in self.layouts for state in PINNED_FIRST_NODE_STATES
         ])  # fmt: skip
 
-    def initial_guess(self, simulate_run=None, theta=None) -> np.ndarray:
-        """w from simulating the parameters θ (default: the start) through each measured input.
-
-        ``simulate_run(run)`` returns a :class:`fdident.simulate.SimulationResult` with
-        states at those parameters; without it the fit's own sample map simulates (``radau``
-        only), so the continuity gaps start at zero.
-        """
+    def initial_guess(self, theta=None) -> np.ndarray:
+        """w from simulating the parameters θ (default: the start) through each measured input
+        with the fit's own sample map, so that the continuity gaps start at zero."""
         theta = np.zeros(self.n_free) if theta is None else np.asarray(theta, dtype=float)
         w0 = np.zeros(self.n_w)
         w0[self.index_theta] = theta
         nodes = np.zeros((self.model.n_states, self.n_nodes))
         L = self.samples_per_interval
-        if simulate_run is None:
-            simulated = self.simulate(theta)
-        else:
-            simulated = []
-            for run in self.runs:
-                result = simulate_run(run)
-                if result.states is None:
-                    raise FitError(f"simulation of {run.name} returned no states")
-                simulated.append((result.states, result.force))
+        simulated = self.simulate(theta)
         residual0 = []
         for (states, force), lay in zip(simulated, self.layouts, strict=True):
             columns = np.minimum(np.arange(lay.n_nodes) * L, states.shape[1] - 1)
@@ -377,8 +370,6 @@ class ShootingProblem:
         both force peaks change by less than ``steady_tolerance`` [N]. Runs of equal length
         are simulated together, in parallel.
         """
-        if self.settings.integrator != "radau":
-            raise FitError("the sample-map simulation needs integrator: radau")
         p, L, n_x = self.parameter_values(theta), self.samples_per_interval, self.model.n_states
         state0 = self.model.initial_state(ParameterSet(dict(zip(NAMES, p, strict=True))))
         groups: dict[tuple[int, int], list[int]] = {}
@@ -391,11 +382,10 @@ class ShootingProblem:
             inputs = [self.inputs[:, self.layouts[i].first_node * L :][:, : n_nodes * L]
                       for i in members]  # fmt: skip
             x = np.tile(state0[:, None], len(members))
-            cycle = self._group_map(n_cycle, len(members))
             cycle_inputs = np.hstack([u[:, :n_cycle] for u in inputs])
             previous = None
             for _ in range(max_cycles):
-                states = np.asarray(cycle(x, self._zero_seed(len(members)), cycle_inputs, p)[0])
+                states = self.map.run(x, cycle_inputs, p, sensitivities=False)[0]
                 force = self._forces(states, p).reshape(len(members), n_cycle)
                 peaks = np.stack([force.max(axis=1), force.min(axis=1)])
                 x = states.reshape(n_x, len(members), n_cycle)[:, :, -1]
@@ -405,24 +395,18 @@ class ShootingProblem:
             else:
                 names = ", ".join(self.runs[i].name for i in members)
                 raise FitError(f"{names}: the start did not settle within {max_cycles} cycles")
-            record = self._group_map(n_nodes * L, len(members))
-            states = np.asarray(record(x, self._zero_seed(len(members)), np.hstack(inputs), p)[0])
+            states = self.map.run(x, np.hstack(inputs), p, sensitivities=False)[0]
             states = states.reshape(n_x, len(members), n_nodes * L)
             for k, i in enumerate(members):
                 run_states = np.hstack([x[:, k : k + 1], states[:, k, :]])
                 out[i] = (run_states, self._forces(run_states, p))
         return out
 
-    def _group_map(self, n_samples: int, n_runs: int) -> ca.Function:
-        accumulated = self._step_function.mapaccum("record", n_samples, [0, 1], [0, 1])
-        return accumulated.map("runs", "thread", n_runs, [3], [],
-                               {"max_num_threads": self.settings.threads})  # fmt: skip
-
-    def _zero_seed(self, n: int) -> np.ndarray:
-        return np.zeros((self.model.n_states, self.step.n_directions * n))
-
     def _forces(self, states: np.ndarray, p: np.ndarray) -> np.ndarray:
-        mapped = self.model.force.map(states.shape[1])
+        n = states.shape[1]
+        mapped = self._force_maps.get(n)
+        if mapped is None:
+            mapped = self._force_maps[n] = self.model.force.map(n)
         return np.asarray(mapped(states, 0, 0, p)).ravel()
 
     def _lengths(self) -> list[int]:
@@ -430,3 +414,60 @@ class ShootingProblem:
 
     def _splits(self) -> list[int]:
         return list(np.cumsum(self._lengths())[:-1])
+
+
+class _Constraints(ca.Callback):
+    """g(w) of :class:`ShootingProblem` for IPOPT, through the value-only sample map."""
+
+    def __init__(self, problem: ShootingProblem):
+        ca.Callback.__init__(self)
+        self.problem = problem
+        self.construct("constraints", {})
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.problem.n_w, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.problem.n_g, 1)
+
+    def eval(self, arg):
+        return [ca.DM(self.problem.evaluate(np.asarray(arg[0]).ravel(), jacobian=False)[0])]
+
+
+class _ConstraintJacobian(ca.Callback):
+    """g(w) and ∂g/∂w assembled from the sample-map sensitivities (IPOPT's ``jac_g``)."""
+
+    def __init__(self, problem: ShootingProblem):
+        ca.Callback.__init__(self)
+        self.problem = problem
+        self.construct("constraint_jacobian", {})
+
+    def get_n_in(self):
+        return 2
+
+    def get_n_out(self):
+        return 2
+
+    def get_name_in(self, i):
+        return ("x", "p")[i]
+
+    def get_name_out(self, i):
+        return ("g", "jac_g_x")[i]
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.problem.n_w, 1) if i == 0 else ca.Sparsity(0, 1)
+
+    def get_sparsity_out(self, i):
+        if i == 0:
+            return ca.Sparsity.dense(self.problem.n_g, 1)
+        return self.problem.jacobian_sparsity
+
+    def eval(self, arg):
+        g, values, _ = self.problem.evaluate(np.asarray(arg[0]).ravel())
+        return [ca.DM(g), ca.DM(self.problem.jacobian_sparsity, values)]

@@ -1,37 +1,52 @@
-"""A fixed-step Radau IIA sample step with its own forward sensitivities, in SX.
+"""The fit's sample map: Radau IIA solved to convergence, with its own sensitivities.
 
 Each sample interval [t_k, t_k+1] (velocity held, ``u = [x_mid, v, dt]``, time scaled
 to τ ∈ [0, 1]) is split into ``elements`` Radau IIA elements (2 stages, order 3, L-stable;
 the scheme of CasADi's ``collocation`` integrator with ``interpolation_order`` 2). The
-stage states X of an element solve
+stage states X of an element of length h solve
 
-    G(X; x_in, p) = X − x_in·[1; 1] − h·(A ⊗ I)·[f(X₁); f(X₂)] = 0,   x_out = X₂,
+    G(X; x_in, p) = M(x_in)⁻¹·(Q(X_i) − Q(x_in) − h·Σ_j a_ij·b(X_j)) = 0,   x_out = X₂,
 
-by ``newton_iterations`` full Newton steps from X = [x_in; x_in] (no step-size control, so
-the map is smooth in the parameters). The sensitivities follow from the implicit function
-theorem at the converged X, not by differentiating the iterations:
+with the model's balances in conservation form, dQ/dt = b (``DamperModel.storage`` and
+``flux``; M = ∂Q/∂x, so G = X − x_in − h·(A ⊗ I)·f(X) where M is constant).
+
+The map is the root of these equations, found to max|G| ≤ 1e-10 [MPa, cm³] by Newton's
+method with a backtracking line search (``radau_map.c``: first guess from the previous
+element's stage increments, then from x_in, then from three sub-elements; a guess never
+changes which root is returned). Its sensitivities follow from the implicit function
+theorem at that root, so value and derivatives describe the same map:
 
     dX/dx_in = J⁻¹·[I; I],   dX/dp = −J⁻¹·∂G/∂p,   J = ∂G/∂X,
 
-and are chained over elements and samples: S = dx/d[x_node, p_free] (n_x × (n_x + n_free)).
-Everything is SX, so the step can be compiled to C (:mod:`fdident.identify.compile`).
+chained over elements and samples: S = dx/d[x_node, p_free] (n_x × (n_x + n_free)). A sample
+that did not converge reports its residual; the fit warns about it (never silently).
+
+G, ∂G/∂X and ∂G/∂p are CasADi SX functions, generated to C and compiled together with the
+Newton driver (:mod:`fdident.identify.compile`); the chains run in C on ``threads`` threads.
 """
 
 from __future__ import annotations
 
+import ctypes
+from concurrent.futures import ThreadPoolExecutor
+from importlib.resources import files
+
 import casadi as ca
 import numpy as np
 
+from fdident.identify.compile import shared_library
 from fdident.model.damper import DamperModel
 
 #: Radau IIA, 2 stages: c = (1/3, 1).
 RADAU_A = np.array([[5.0 / 12.0, -1.0 / 12.0], [3.0 / 4.0, 1.0 / 4.0]])
-#: Newton step lengths tried per iteration (the one with the smallest residual is taken).
-NEWTON_DAMPING = (1.0, 0.5, 0.25)
+#: Converged: largest stage residual [MPa, cm³] (as ``TOL_G`` in radau_map.c).
+TOLERANCE = 1e-10
+
+_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 
 
-class RadauStep:
-    """The sample map x_k → x_k+1 of a damper model and its sensitivities.
+class RadauMap:
+    """The sample map x_k → x_k+1 of a damper model over chains of samples.
 
     Parameters
     ----------
@@ -42,81 +57,112 @@ class RadauStep:
         propagated.
     elements
         Radau elements per sample interval.
-    newton_iterations
-        Newton steps per element.
-
-    Attributes
-    ----------
-    value
-        ``(x, u, p) -> x_next``.
-    sensitivity
-        ``(x, S, u, p) -> (x_next, S_next, newton_residual)`` with S = dx/d[x_node, p_free]
-        and the largest stage residual left by the Newton iteration.
+    threads
+        Threads the chains are shared out on.
+    progress
+        ``progress(message)`` is told when the C code is compiled.
     """
 
-    def __init__(self, model: DamperModel, free_index, elements: int = 2,
-                 newton_iterations: int = 8):  # fmt: skip
+    def __init__(self, model: DamperModel, free_index, elements: int = 2, threads: int = 2,
+                 progress=None):  # fmt: skip
         self.model = model
         self.free_index = list(free_index)
         self.elements = int(elements)
-        self.newton_iterations = int(newton_iterations)
-        n_x = model.n_states
-        self.n_directions = n_x + len(self.free_index)
-        x = ca.SX.sym("x", n_x)
-        sens = ca.SX.sym("S", n_x, self.n_directions)
-        u = ca.SX.sym("u", 3)
-        p = model.p
-        newton, derivatives = self._element_functions(u, p)
+        self.threads = max(1, int(threads))
+        self.n_x = model.n_states
+        self.n_directions = self.n_x + len(self.free_index)
+        library = shared_library("radau_map", self._source(), progress)
+        self._lib = ctypes.CDLL(str(library))
+        self._lib.radau_map.restype = ctypes.c_int
+        self.stats = {"newton_iterations": 0, "restarts": 0}
 
-        value, s_value, residual = x, sens, ca.SX(0)
-        for _ in range(self.elements):
-            stages = ca.vertcat(value, value)
-            for _ in range(self.newton_iterations):
-                stages = newton(stages, value, u, p)
-            g, dx_in, dp = derivatives(stages, value, u, p)
-            residual = ca.fmax(residual, ca.mmax(ca.fabs(g)))
-            d_out = dx_in[n_x:, :]  # d x_out / d x_in
-            s_value = ca.mtimes(d_out, s_value)
-            s_value[:, n_x:] += dp[n_x:, :]
-            value = stages[n_x:]
-        self.value = ca.Function(
-            "radau_step", [x, u, p], [value], ["x", "u", "p"], ["x_next"],
-        )  # fmt: skip
-        self.sensitivity = ca.Function(
-            "radau_step_sens", [x, sens, u, p], [value, s_value, residual],
-            ["x", "S", "u", "p"], ["x_next", "S_next", "newton_residual"],
-        )  # fmt: skip
-
-    def _element_functions(self, u, p):
-        """Newton step and implicit-function derivatives of one element (SX functions)."""
-        m, n_x = self.model, self.model.n_states
-        h = 1.0 / self.elements
-        stages = ca.SX.sym("X", 2 * n_x)
-        x_in = ca.SX.sym("x_in", n_x)
-        f = [u[2] * m.rhs(stages[i * n_x : (i + 1) * n_x], u[0], u[1], p) for i in range(2)]
+    def _element_functions(self) -> list[ca.Function]:
+        m, n_x = self.model, self.n_x
+        stages, x_in = ca.SX.sym("X", 2 * n_x), ca.SX.sym("x_in", n_x)
+        u, p, h = ca.SX.sym("u", 3), m.p, ca.SX.sym("h")
+        stage = [stages[i * n_x : (i + 1) * n_x] for i in range(2)]
+        # Conservation form (DamperModel.storage/flux): Q(X_i) − Q(x_in) = h·Σ a_ij·b(X_j),
+        # scaled by the storage Jacobian at x_in so that G is in state units. Through the
+        # accumulator's stop its compliance changes 10⁴-fold; the form ẋ = M(x)⁻¹·b(x)
+        # then has folds in G (no root near the path) that this form does not.
+        q_in = m.storage(x_in, u[0], p)
+        scale = ca.jacobian(q_in, x_in)
+        b = [u[2] * m.flux(stage[i], u[0], u[1], p) for i in range(2)]
         a = RADAU_A
         g = ca.vertcat(*[
-            stages[i * n_x : (i + 1) * n_x] - x_in - h * (a[i, 0] * f[0] + a[i, 1] * f[1])
+            ca.solve(scale, m.storage(stage[i], u[0], p) - q_in
+                     - h * (a[i, 0] * b[0] + a[i, 1] * b[1]))
             for i in range(2)
         ])  # fmt: skip
-        jac = ca.jacobian(g, stages)
-        residual = ca.Function("radau_residual", [stages, x_in, u, p], [g])
-        # Damped Newton: the orifice laws are square-root-like, on which a full step overshoots
-        # to the mirror point; the step length with the smallest residual of 1, 1/2, 1/4 is kept.
-        step = ca.solve(jac, g)
-        best = stages - step
-        best_norm = ca.sumsqr(residual(best, x_in, u, p))
-        for length in NEWTON_DAMPING[1:]:
-            trial = stages - length * step
-            norm = ca.sumsqr(residual(trial, x_in, u, p))
-            best = ca.if_else(norm < best_norm, trial, best)
-            best_norm = ca.fmin(norm, best_norm)
-        newton = ca.Function("radau_newton", [stages, x_in, u, p], [best])
+        args = [stages, x_in, u, p, h]
         dg_dp = ca.jacobian(g, p)[:, self.free_index]
-        rhs = ca.horzcat(ca.repmat(ca.SX.eye(n_x), 2, 1), -dg_dp)
-        solved = ca.solve(jac, rhs)
-        derivatives = ca.Function(
-            "radau_derivatives", [stages, x_in, u, p],
-            [g, solved[:, :n_x], solved[:, n_x:]],
-        )  # fmt: skip
-        return newton, derivatives
+        return [
+            ca.Function("radau_g", args, [g]),
+            ca.Function("radau_gj", args, [g, ca.densify(ca.jacobian(g, stages))]),
+            ca.Function("radau_gp", args, [ca.densify(dg_dp)]),
+        ]
+
+    def _source(self) -> str:
+        generator = ca.CodeGenerator("radau_map.c", {"with_header": False})
+        for function in self._element_functions():
+            generator.add(function)
+        defines = (f"#define NX {self.n_x}\n#define NS {2 * self.n_x}\n"
+                   f"#define NF {len(self.free_index)}\n#define NE {self.elements}\n")  # fmt: skip
+        driver = files("fdident.identify").joinpath("radau_map.c").read_text()
+        return generator.dump() + "\n" + defines + driver
+
+    def run(self, x0: np.ndarray, inputs: np.ndarray, p, sensitivities: bool = True):
+        """Integrate chains of equal length.
+
+        Parameters
+        ----------
+        x0
+            (n_x, n_chains) start states.
+        inputs
+            (3, n_chains · n_samples) sample inputs, chain after chain.
+        p
+            Full model parameter vector.
+        sensitivities
+            Also return dx/d[x0, p_free] per sample.
+
+        Returns
+        -------
+        states (n_x, n_chains · n_samples), sensitivities (n_x, n_chains · n_samples,
+        n_x + n_free) or None, and the largest stage residual per sample.
+        """
+        x0 = np.ascontiguousarray(np.asarray(x0, dtype=float).T)  # (chains, n_x)
+        n_chains = x0.shape[0]
+        u = np.ascontiguousarray(np.asarray(inputs, dtype=float).T)  # (samples, 3)
+        n_samples = u.shape[0] // max(n_chains, 1)
+        p = np.ascontiguousarray(np.asarray(p, dtype=float).ravel())
+        total = n_chains * n_samples
+        states = np.empty((total, self.n_x))
+        sens = np.empty((total, self.n_directions, self.n_x)) if sensitivities else None
+        residual = np.empty(total)
+        bounds = np.linspace(0, n_chains, min(self.threads, max(n_chains, 1)) + 1).astype(int)
+        stats = [np.zeros(2, dtype=np.int64) for _ in bounds[:-1]]
+
+        def chunk(i):
+            lo, hi = bounds[i], bounds[i + 1]
+            rows = slice(lo * n_samples, hi * n_samples)
+            status = self._lib.radau_map(
+                ctypes.c_int(hi - lo), ctypes.c_int(n_samples),
+                x0[lo:hi].ctypes.data_as(_DOUBLE_P), u[rows].ctypes.data_as(_DOUBLE_P),
+                p.ctypes.data_as(_DOUBLE_P), states[rows].ctypes.data_as(_DOUBLE_P),
+                None if sens is None else sens[rows].ctypes.data_as(_DOUBLE_P),
+                residual[rows].ctypes.data_as(_DOUBLE_P),
+                stats[i].ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)),
+            )  # fmt: skip
+            if status != 0:
+                raise MemoryError("the sample map could not allocate its work space")
+
+        if len(bounds) > 2:
+            with ThreadPoolExecutor(len(bounds) - 1) as pool:
+                list(pool.map(chunk, range(len(bounds) - 1)))
+        elif n_chains:
+            chunk(0)
+        counts = np.sum(stats, axis=0) if stats else np.zeros(2)
+        self.stats["newton_iterations"] += int(counts[0])
+        self.stats["restarts"] += int(counts[1])
+        out_sens = None if sens is None else sens.transpose(2, 0, 1)
+        return states.T, out_sens, residual

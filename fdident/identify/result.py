@@ -67,7 +67,7 @@ class FitResult:
                 ci[name] = (values[i] - t * std[name], values[i] + t * std[name])
         offsets = w[problem.index_offsets]
         names = [lay.name for lay in problem.layouts]
-        model_force, measured = (np.asarray(a).ravel() for a in problem.residual_function(w))
+        model_force, measured = problem.model_forces(w)
         traces, rms = {}, {}
         for run, lay in zip(problem.runs, problem.layouts, strict=True):
             sel = lay.residual_slice

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
+from scipy.optimize import least_squares
 
 from fdident.errors import ConfigError, FitError
 from fdident.identify.problem import ShootingProblem
@@ -15,10 +16,10 @@ from fdident.identify.result import FitResult
 from fdident.identify.uncertainty import analyse
 from fdident.model.damper import ModelOptions
 from fdident.parameters import NAMES, SPECS, ParameterSet, read_yaml_mapping
-from fdident.simulate import Simulator
 
-HESSIANS = ("gauss-newton", "exact", "limited-memory")
-NEWTON_WARNING = 1e-6  # largest acceptable Radau stage residual at the solution [MPa]
+HESSIANS = ("gauss-newton", "limited-memory")
+SOLVERS = ("trust-region", "ipopt")
+NEWTON_WARNING = 1e-8  # largest acceptable stage residual of the sample map [MPa, cm³]
 # Each run's first node is pinned at the periodic state of the parameters simulated; after a
 # fit it is re-simulated at the fitted ones and the fit repeated while it moves by more than
 # REPIN_TOLERANCE [MPa, cm³] (at most MAX_REPINNING times). Measured on the 74-run benchmark
@@ -45,24 +46,21 @@ class FitSettings:
     input_cutoff
         Zero-phase low-pass of the measured displacement before it drives the model [Hz]
         (0 = none); see :func:`fdident.simulate.filter_displacement`.
+    solver
+        ``trust-region`` (default): single shooting of each run from its periodic start,
+        scipy's trust-region reflective least squares with the sample map's exact
+        sensitivities. ``ipopt``: the lifted multiple-shooting problem solved by IPOPT
+        (see docs/model.md for when each converges).
+    step_tolerance
+        ``trust-region``: stop when cost, step or gradient change by less than this
+        (relative).
     hessian
-        ``gauss-newton`` (lifted, default), ``exact`` or ``limited-memory``.
-    integrator
-        Per sample: ``radau`` (Radau IIA, fixed steps, sensitivities from the implicit
-        function theorem, compiled to C; default) or per shooting interval ``cvodes``
-        (adaptive BDF with CasADi forward sensitivities).
+        ``ipopt``: ``gauss-newton`` (lifted, default) or ``limited-memory``.
     elements_per_sample
-        Radau elements per sample interval.
-    newton_iterations
-        Damped Newton steps per Radau element (the largest remaining residual is reported).
-    compile
-        Compile the Radau step to C (cached; needs a C compiler, else it runs uncompiled).
+        Radau IIA elements per sample interval (:mod:`fdident.identify.radau`; each solved
+        to convergence).
     scaling
         ``log`` (default) or ``affine`` parameter scaling.
-    rtol, atol
-        CVODES tolerances inside the fit (tight: step-size noise floors the constraints).
-    max_num_steps
-        Step cap per interval.
     max_iter, tol, acceptable_tol, acceptable_iter
         IPOPT stopping rules.
     mu_strategy
@@ -79,15 +77,11 @@ class FitSettings:
     samples_per_cycle: int = 0
     force_offset: bool = True
     input_cutoff: float = 100.0
+    solver: str = "trust-region"
+    step_tolerance: float = 1e-8
     hessian: str = "gauss-newton"
-    integrator: str = "radau"
     elements_per_sample: int = 2
-    newton_iterations: int = 8
-    compile: bool = True
     scaling: str = "log"
-    rtol: float = 1e-8
-    atol: float = 1e-8
-    max_num_steps: int = 20_000
     max_iter: int = 150
     tol: float = 1e-6
     acceptable_tol: float = 1e-5
@@ -98,15 +92,12 @@ class FitSettings:
     model_options: dict = field(default_factory=dict)
 
     def validate(self) -> FitSettings:
+        if self.solver not in SOLVERS:
+            raise ConfigError(f"solver {self.solver!r} is not one of {', '.join(SOLVERS)}")
         if self.hessian not in HESSIANS:
             raise ConfigError(f"hessian {self.hessian!r} is not one of {', '.join(HESSIANS)}")
-        if self.integrator not in ("radau", "cvodes"):
-            raise ConfigError(f"integrator {self.integrator!r} is not radau or cvodes")
-        if self.integrator == "radau" and self.hessian == "exact":
-            raise ConfigError("hessian: exact needs integrator: cvodes (radau gives first "
-                              "derivatives only)")  # fmt: skip
-        if self.elements_per_sample < 1 or self.newton_iterations < 1:
-            raise ConfigError("elements_per_sample and newton_iterations must be >= 1")
+        if self.elements_per_sample < 1:
+            raise ConfigError("elements_per_sample must be >= 1")
         if not self.interval > 0:
             raise ConfigError(f"interval must be positive, got {self.interval!r}")
         ModelOptions.from_mapping(self.model_options)
@@ -169,15 +160,43 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
     started = time.perf_counter()
     say = message or (lambda text: None)
     problem = ShootingProblem(runs, start, free, settings, progress=say)
+    solve = _trust_region if settings.solver == "trust-region" else _ipopt
+    w, status, success, iterations, initial_cost, final_cost = solve(
+        problem, settings, progress, say, log_file
+    )
+    problem.bounds(w)  # the pinned first nodes, which the covariance leaves out
+    analysis = analyse(problem, w)
+    newton = problem.evaluate(w, jacobian=False)[2]  # largest stage residual [MPa, cm³]
+    if newton > NEWTON_WARNING:
+        analysis.warnings.append(
+            f"the sample map's Newton iteration did not converge at every sample of the "
+            f"solution (largest residual {newton:.2g}): the fit is not trustworthy"
+        )
+    return FitResult.from_solution(
+        problem=problem,
+        w=w,
+        analysis=analysis,
+        status=status,
+        success=success,
+        iterations=iterations,
+        initial_cost=initial_cost,
+        final_cost=final_cost,
+        wall_time=time.perf_counter() - started,
+        settings=settings,
+    )
+
+
+def _ipopt(problem: ShootingProblem, settings: FitSettings, progress, say, log_file):
+    """The lifted multiple-shooting problem solved by IPOPT, re-pinned until it settles."""
     callback = None if progress is None else _IterationCallback(problem, progress)
     solver = _solver(problem, settings, callback, log_file)
-    n_g = problem.g.shape[0]
+    n_g = problem.n_g
     theta, iterations, pinned_at = np.zeros(problem.n_free), 0, None
     pinned = problem.first_node_indices()
     for attempt in range(MAX_REPINNING + 1):
-        say(f"simulating {'the start' if attempt == 0 else 'the fit'} through {len(runs)} "
+        say(f"simulating {'the start' if attempt == 0 else 'the fit'} through {len(problem.runs)} "
             "measured inputs")  # fmt: skip
-        w0 = _initial_guess(problem, settings, theta)
+        w0 = problem.initial_guess(theta)
         if attempt == 0:
             initial_cost = 0.5 * float(np.sum(w0[problem.index_e] ** 2))
         else:
@@ -197,39 +216,81 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
         theta = w[problem.index_theta]
         if not stats["success"]:
             break
-    analysis = analyse(problem, w)
-    if settings.integrator == "radau":
-        newton = problem.evaluate(w)[2]  # largest stage residual at the solution [MPa, cm³]
-        if newton > NEWTON_WARNING:
-            analysis.warnings.append(
-                f"the Radau Newton iteration left a residual of {newton:.2g} at the solution: "
-                "raise newton_iterations (or elements_per_sample)"
-            )
-    return FitResult.from_solution(
-        problem=problem,
-        w=w,
-        analysis=analysis,
-        status=stats["return_status"],
-        success=bool(stats["success"]),
-        iterations=iterations,
-        initial_cost=initial_cost,
-        final_cost=float(solution["f"]),
-        wall_time=time.perf_counter() - started,
-        settings=settings,
-    )
+    return (w, stats["return_status"], bool(stats["success"]), iterations, initial_cost,
+            float(solution["f"]))  # fmt: skip
 
 
-def _initial_guess(problem: ShootingProblem, settings: FitSettings, theta) -> np.ndarray:
-    """Node states, offsets and residuals from simulating the parameters θ."""
-    if settings.integrator == "radau":
-        return problem.initial_guess(theta=theta)  # the fit's own sample map: no gaps at start
-    params = ParameterSet(dict(zip(NAMES, problem.parameter_values(theta), strict=True)))
-    simulator = Simulator(settings.model_options)  # default tolerances
-    return problem.initial_guess(
-        lambda run: simulator.run_measured(params, run.time, run.displacement, run.frequency,
-                                           input_cutoff=settings.input_cutoff),
-        theta=theta,
-    )  # fmt: skip
+def _trust_region(problem: ShootingProblem, settings: FitSettings, progress, say, log_file):
+    """Single shooting of every run from its pinned periodic start, solved by scipy's
+    trust-region reflective least squares with the sample map's exact sensitivities.
+
+    Between solves each run's start is re-simulated at the fitted parameters (as for IPOPT).
+    The result is returned as the lifted problem's w (nodes and residuals simulated), so the
+    covariance and the report are those of the multiple-shooting problem at that point.
+    """
+    n_x, n_runs = problem.model.n_states, len(problem.layouts)
+    pinned = problem.first_node_indices()
+    theta, offsets, iterations, pinned_at = np.zeros(problem.n_free), None, 0, None
+    low_theta, high_theta = problem.scaling.bounds()
+    peak = max(float(np.max(np.abs(lay.force))) for lay in problem.layouts)
+    low = np.concatenate([low_theta, np.full(problem.n_offsets, -peak)])
+    high = np.concatenate([high_theta, np.full(problem.n_offsets, peak)])
+    counter = _Counter(progress)
+    for attempt in range(MAX_REPINNING + 1):
+        say(f"simulating {'the start' if attempt == 0 else 'the fit'} through "
+            f"{len(problem.runs)} measured inputs")  # fmt: skip
+        w0 = problem.initial_guess(theta)
+        if attempt == 0:
+            initial_cost = 0.5 * float(np.sum(w0[problem.index_e] ** 2))
+            offsets = w0[problem.index_offsets]
+        else:
+            moved = float(np.max(np.abs(w0[pinned] - pinned_at)))
+            if moved < REPIN_TOLERANCE:
+                break
+            say(f"re-pinning each run's first node at the fitted parameters (moved {moved:.2g})")
+        pinned_at = w0[pinned]
+        starts = pinned_at.reshape(n_runs, n_x).T
+        n_f = problem.n_free
+
+        def residual(z, starts=starts):
+            return problem.single_shooting(z[:n_f], z[n_f:], starts, jacobian=False)[0]
+
+        def jacobian(z, starts=starts):
+            r, jac = problem.single_shooting(z[:n_f], z[n_f:], starts)
+            counter(0.5 * float(r @ r), z)
+            return jac
+
+        z0 = np.clip(np.concatenate([theta, offsets]), low, high)
+        result = least_squares(residual, z0, jac=jacobian, bounds=(low, high), method="trf",
+                               x_scale="jac", ftol=settings.step_tolerance,
+                               xtol=settings.step_tolerance, gtol=settings.step_tolerance,
+                               max_nfev=settings.max_iter)  # fmt: skip
+        iterations += int(result.njev)
+        theta, offsets = result.x[:n_f], result.x[n_f:]
+        success = result.status > 0
+        if not success:
+            break
+    w = problem.initial_guess(theta)
+    w[problem.index_offsets] = offsets
+    g = problem.evaluate(w, jacobian=False)[0]
+    w[problem.index_e] += g[problem.n_continuity :]  # residuals with the fitted offsets
+    status = "Solve_Succeeded" if success else f"Not_Converged ({result.message})"
+    final_cost = 0.5 * float(np.sum(w[problem.index_e] ** 2))
+    return w, status, success, iterations, initial_cost, final_cost
+
+
+class _Counter:
+    """Reports each trust-region iteration like an IPOPT one (no constraints: violation 0)."""
+
+    def __init__(self, progress):
+        self.progress, self.iteration, self.previous = progress, -1, None
+
+    def __call__(self, cost, z):
+        self.iteration += 1
+        step = 0.0 if self.previous is None else float(np.max(np.abs(z - self.previous)))
+        self.previous = z.copy()
+        if self.progress is not None:
+            self.progress(self.iteration, cost, 0.0, step)
 
 
 def _solver(problem: ShootingProblem, settings: FitSettings, callback, log_file,
@@ -251,10 +312,9 @@ def _solver(problem: ShootingProblem, settings: FitSettings, callback, log_file,
         ipopt["file_append"] = "yes" if resolve else "no"
     if resolve:
         ipopt["mu_init"] = 1e-5
-    if settings.integrator == "radau":
-        options["jac_g"] = _RadauJacobian(problem)
-        # The compiled step has no CasADi derivatives: nothing may ask for them.
-        options.update(no_nlp_grad=True, calc_lam_p=False)
+    options["jac_g"] = problem.constraint_jacobian
+    # The compiled sample map has no CasADi derivatives: nothing may ask for them.
+    options.update(no_nlp_grad=True, calc_lam_p=False)
     if settings.hessian == "gauss-newton":
         options["hess_lag"] = problem.gauss_newton_hessian()
         ipopt["hessian_constant"] = "yes"
@@ -268,41 +328,8 @@ def _solver(problem: ShootingProblem, settings: FitSettings, callback, log_file,
         solver = ca.nlpsol("fit", "ipopt", nlp, options)
     except RuntimeError as exc:  # pragma: no cover - CasADi construction failure
         raise FitError(f"could not build the NLP: {exc}") from None
-    solver._callbacks = [options.get("iteration_callback"), options.get("jac_g")]  # keep alive
+    solver._callbacks = [callback, problem.constraints, problem.constraint_jacobian]  # alive
     return solver
-
-
-class _RadauJacobian(ca.Callback):
-    """g(w) and ∂g/∂w assembled from the Radau sensitivities (:meth:`ShootingProblem.evaluate`)."""
-
-    def __init__(self, problem: ShootingProblem):
-        ca.Callback.__init__(self)
-        self.problem = problem
-        self.construct("radau_jac_g", {})
-
-    def get_n_in(self):
-        return 2
-
-    def get_n_out(self):
-        return 2
-
-    def get_name_in(self, i):
-        return ("x", "p")[i]
-
-    def get_name_out(self, i):
-        return ("g", "jac_g_x")[i]
-
-    def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.problem.n_w, 1) if i == 0 else ca.Sparsity(0, 1)
-
-    def get_sparsity_out(self, i):
-        if i == 0:
-            return ca.Sparsity.dense(self.problem.g.shape[0], 1)
-        return self.problem.jacobian_sparsity
-
-    def eval(self, arg):
-        g, values, _ = self.problem.evaluate(np.asarray(arg[0]).ravel())
-        return [ca.DM(g), ca.DM(self.problem.jacobian_sparsity, values)]
 
 
 class _IterationCallback(ca.Callback):
@@ -310,7 +337,7 @@ class _IterationCallback(ca.Callback):
 
     def __init__(self, problem: ShootingProblem, progress):
         ca.Callback.__init__(self)
-        self.n_w, self.n_g = problem.n_w, problem.g.shape[0]
+        self.n_w, self.n_g = problem.n_w, problem.n_g
         self.progress = progress
         self.iteration = -1
         self.previous = None

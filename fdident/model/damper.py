@@ -177,6 +177,10 @@ class DamperModel:
         :data:`OUTPUT_NAMES`).
     force
         ``force(state, x, v, p) -> F`` [N], Eq. 21.
+    storage, flux
+        The balances in conservation form, d/dt ``storage(state, x, p)`` =
+        ``flux(state, x, v, p)`` [m³, m³/s] at fixed x: ``rhs`` is the storage Jacobian's
+        inverse times the flux.
     """
 
     n_states = len(STATE_NAMES)
@@ -188,9 +192,12 @@ class DamperModel:
         self.displacement = ca.SX.sym("x")
         self.velocity = ca.SX.sym("v")
         self.p = ca.SX.sym("p", self.n_parameters)
-        derivative, outputs = self._equations()
+        derivative, outputs, storage, flux = self._equations()
         args = [self.state, self.displacement, self.velocity, self.p]
         names = ["state", "x", "v", "p"]
+        self.storage = ca.Function("damper_storage", [self.state, self.displacement, self.p],
+                                   [storage], ["state", "x", "p"], ["storage"])  # fmt: skip
+        self.flux = ca.Function("damper_flux", args, [flux], names, ["flux"])
         self.state_derivative = derivative
         self.output_expressions = outputs
         self.rhs = ca.Function("damper_rhs", args, [derivative], names, ["dstate"])
@@ -245,35 +252,49 @@ class DamperModel:
         # Mass conservation in each chamber: (V/β)·dp/dt = Σ inflow − dV/dt   (Eqs. 1–2).
         rebound_balance = annulus * v - q_piston - q_acc
         compression_balance = q_piston - q_base - P["A_p"] * v
-        a_c = V_c / P["beta"]
+        a_r, a_c = V_r / P["beta"], V_c / P["beta"]
+        # The pilot chamber's oil is compressed at its dead volume V_a0 (its growth by the
+        # accumulator stroke changes this compliance by < 1e-5 of the spring's, docs/model.md).
+        a_acc = P["V_a0"] / P["beta"]
         if o.variant == "fd":
             # Accumulator, Eqs. 14–17 with the preload of the text: the piston leaves its stop
             # when (p_ctrl − p_ref)·A_a > F_0a, then x_a = ((p_ctrl − p_ref)·A_a − F_0a)/k_a.
-            p_ref = 0 if o.accumulator_reference == "absolute" else p_c
+            vented = o.accumulator_reference == "compression"
+            p_ref = p_c if vented else 0
             net_force = (p_ctrl - p_ref) * P["A_a"] - P["F_0a"]
             force_width = w * P["A_a"]
-            x_a = ramp(net_force, force_width) / P["k_a"]
-            V_acc = P["V_a0"] + P["A_a"] * x_a
+            displaced = P["A_a"] * ramp(net_force, force_width) / P["k_a"]  # A_a·x_a [m³]
+            V_acc = P["V_a0"] + displaced
             compliance = P["A_a"] ** 2 / P["k_a"] * smoothstep(net_force, force_width)
-            a_acc = V_acc / P["beta"]
-            if o.accumulator_reference == "absolute":
-                dp_c = compression_balance / a_c
-                dp_ctrl = q_acc / (a_acc + compliance)
-            else:
+            if vented:
                 # The displaced spring-side oil enters the compression chamber: solve the
                 # coupled 2x2 balance for (dp_c, dp_ctrl) exactly.
                 det = a_c * a_acc + compliance * (a_c + a_acc)
                 dp_c = (compression_balance * (a_acc + compliance) + compliance * q_acc) / det
                 dp_ctrl = (q_acc * (a_c + compliance) + compliance * compression_balance) / det
+            else:
+                dp_c = compression_balance / a_c
+                dp_ctrl = q_acc / (a_acc + compliance)
         else:
+            vented, displaced = False, ca.SX(0)
             dp_c = compression_balance / a_c
             dp_ctrl = V_acc = ca.SX(0)
-        dp_r = rebound_balance * P["beta"] / V_r
+        dp_r = rebound_balance / a_r
 
+        # The same balances in conservation form, d(storage)/dt = flux [m³, m³/s]: the
+        # accumulator's displaced volume enters as a stored volume, not through its
+        # pressure-dependent compliance (the fit's sample map integrates this form).
+        storage = ca.vertcat(
+            a_r * p_r,
+            a_c * p_c - (displaced if vented else 0),
+            a_acc * p_ctrl + displaced,
+            gas_volume_change,
+        )
+        flux = ca.vertcat(rebound_balance, compression_balance, q_acc, -q_base)
         derivative = ca.vertcat(dp_r / MPA, dp_c / MPA, dp_ctrl / MPA, -q_base / CM3)
         force = annulus * p_r - P["A_p"] * p_c + P["A_pr"] * p_g  # Eq. 21
         outputs = [force, p_r, p_c, p_ctrl, p_g, x_fd, q_piston, q_base, q_acc, q_fd, V_acc]
-        return derivative, outputs
+        return derivative, outputs, storage, flux
 
     # Numbers -------------------------------------------------------------------------------
 
