@@ -13,7 +13,7 @@ parameters. Start: 8 free parameters 30 % off (alternately x1.3 / x0.7). A subse
 is spread evenly over the plan.
 
 - fdident: ``fit(traces, start, free, FitSettings(...))`` (lifted Gauss-Newton multiple
-  shooting, defaults unless ``--samples-per-cycle`` / ``--interval`` / ``--integrator``).
+  shooting, defaults unless ``--samples-per-cycle`` / ``--interval`` / ``--solver``).
   The Radau step is compiled to C once per model and free set and cached; ``--cold``
   starts from an empty cache so that the wall time includes the compilation.
 - peer: what a user would otherwise write: ``scipy.optimize.least_squares`` over the log
@@ -250,7 +250,7 @@ def main() -> None:
         help="FitSettings.samples_per_cycle (0 = every sample)",
     )
     parser.add_argument("--interval", type=float, default=0.02, help="FitSettings.interval [s]")
-    parser.add_argument("--integrator", default="radau", help="radau or cvodes")
+    parser.add_argument("--solver", default="trust-region", help="trust-region or ipopt")
     parser.add_argument(
         "--cold", action="store_true",
         help="compile the Radau step afresh (an empty FDIDENT_CACHE): wall time includes it",
@@ -273,9 +273,9 @@ def main() -> None:
           f"synthesized in {time.perf_counter() - started:.1f} s")  # fmt: skip
     print(f"free: {', '.join(FREE)}; start 30 % off: {parameter_errors(start, true)}")
     settings = FitSettings(samples_per_cycle=args.samples_per_cycle, interval=args.interval,
-                           integrator=args.integrator, max_iter=args.max_iter)  # fmt: skip
+                           solver=args.solver, max_iter=args.max_iter)  # fmt: skip
     print(
-        f"FitSettings: integrator={settings.integrator}, interval={settings.interval} s, "
+        f"FitSettings: solver={settings.solver}, interval={settings.interval} s, "
         f"samples_per_cycle={settings.samples_per_cycle}, threads={settings.threads}, "
         f"max_iter={settings.max_iter}"
     )

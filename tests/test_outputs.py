@@ -58,7 +58,7 @@ def test_interrupted_fit_leaves_no_staging_folder_and_no_output(signum, tmp_path
     )
     deadline = time.monotonic() + 120
     try:
-        while not any(log.stat().st_size for log in tmp_path.glob(".out-*/ipopt.log")):
+        while not any(log.stat().st_size for log in tmp_path.glob(".out-*/fit.log")):
             assert process.poll() is None, process.communicate()[1]
             assert time.monotonic() < deadline, "IPOPT did not start within 120 s"
             time.sleep(0.1)

@@ -151,9 +151,7 @@ def full_cycles(time: np.ndarray, frequency: float) -> int:
 METHODS = ("auto", "cycle-spread", "high-pass")
 
 
-def estimate_noise(
-    run: Any, frequency: float | None = None, method: str = "auto"
-) -> NoiseEstimate:
+def estimate_noise(run: Any, frequency: float | None = None, method: str = "auto") -> NoiseEstimate:
     """Standard deviation of the force noise of a run [N], from the data alone.
 
     By the spread between recorded cycles when the run holds at least

@@ -19,7 +19,7 @@ from fdident.outputs import check_interrupted, progress_printer, staged_output
 def add_parser(subparsers) -> None:
     parser = subparsers.add_parser(
         "fit",
-        help="fit damper parameters to rig traces (multiple shooting, IPOPT)",
+        help="fit damper parameters to rig traces (trust-region least squares or IPOPT)",
         description=(
             "Fit the free parameters to every run of a canonical rig data folder at once: "
             "multiple-shooting least squares through the measured displacement, solved by "
@@ -92,7 +92,7 @@ def run(args) -> int:
 
     with staged_output(args.out) as staging:
         result = fit_unless_interrupted(traces, start, free, settings, progress=progress,
-                                        log_file=staging / "ipopt.log", message=say)  # fmt: skip
+                                        log_file=staging / "fit.log", message=say)  # fmt: skip
         report = result.report()
         if args.multistart:
             starts = multistart(fit_unless_interrupted, traces, start, free, args.multistart,
@@ -115,15 +115,16 @@ def run(args) -> int:
                 simulate_run = measured_run_simulator(
                     simulator, result.parameters, settings.input_cutoff
                 )
-                heatmap_report(traces, result.parameters, staging / "heatmap", simulate_run)
+                heatmap_report(traces, result.parameters, staging / "heatmap", simulate_run,
+                               offsets=result.offsets)  # fmt: skip
     for warning in result.warnings:
         say(f"warning: {warning}")
     if not result.success:
         print(
-            f"fdident fit: IPOPT did not converge ({result.status}, {result.iterations} "
+            f"fdident fit: the fit did not converge ({result.status}, {result.iterations} "
             f"iterations); "
             + ("fitted.yaml written with converged: false" if args.force else "no fitted.yaml")
-            + f"; see {args.out / 'ipopt.log'}",
+            + f"; see {args.out / 'fit.log'}",
             file=sys.stderr,
         )
         return 1

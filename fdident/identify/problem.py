@@ -277,7 +277,8 @@ class ShootingProblem:
                 force, dfdx, dfdp = (np.asarray(a) for a in
                                      self._force_sensitivity(states[:, columns], p))  # fmt: skip
                 offset = offsets[i] if self.n_offsets else 0.0
-                residual[lay.residual_slice] = (force.ravel() + offset - lay.force) / self.force_scale
+                scaled = (force.ravel() + offset - lay.force) / self.force_scale
+                residual[lay.residual_slice] = scaled
                 if jacobian:
                     dfdx = dfdx.reshape(-1, n_x)
                     d_theta = np.einsum("ri,ird->rd", dfdx, sens[:, columns, n_x:])

@@ -15,7 +15,7 @@ from fdident.identify.problem import ShootingProblem
 from fdident.identify.result import FitResult
 from fdident.identify.uncertainty import analyse
 from fdident.model.damper import ModelOptions
-from fdident.parameters import NAMES, SPECS, ParameterSet, read_yaml_mapping
+from fdident.parameters import SPECS, ParameterSet, read_yaml_mapping
 
 HESSIANS = ("gauss-newton", "limited-memory")
 SOLVERS = ("trust-region", "ipopt")
@@ -235,7 +235,7 @@ def _trust_region(problem: ShootingProblem, settings: FitSettings, progress, say
     peak = max(float(np.max(np.abs(lay.force))) for lay in problem.layouts)
     low = np.concatenate([low_theta, np.full(problem.n_offsets, -peak)])
     high = np.concatenate([high_theta, np.full(problem.n_offsets, peak)])
-    counter = _Counter(progress)
+    counter = _Counter(progress, log_file)
     for attempt in range(MAX_REPINNING + 1):
         say(f"simulating {'the start' if attempt == 0 else 'the fit'} through "
             f"{len(problem.runs)} measured inputs")  # fmt: skip
@@ -250,12 +250,11 @@ def _trust_region(problem: ShootingProblem, settings: FitSettings, progress, say
             say(f"re-pinning each run's first node at the fitted parameters (moved {moved:.2g})")
         pinned_at = w0[pinned]
         starts = pinned_at.reshape(n_runs, n_x).T
-        n_f = problem.n_free
 
-        def residual(z, starts=starts):
+        def residual(z, starts=starts, n_f=problem.n_free):
             return problem.single_shooting(z[:n_f], z[n_f:], starts, jacobian=False)[0]
 
-        def jacobian(z, starts=starts):
+        def jacobian(z, starts=starts, n_f=problem.n_free):
             r, jac = problem.single_shooting(z[:n_f], z[n_f:], starts)
             counter(0.5 * float(r @ r), z)
             return jac
@@ -266,7 +265,7 @@ def _trust_region(problem: ShootingProblem, settings: FitSettings, progress, say
                                xtol=settings.step_tolerance, gtol=settings.step_tolerance,
                                max_nfev=settings.max_iter)  # fmt: skip
         iterations += int(result.njev)
-        theta, offsets = result.x[:n_f], result.x[n_f:]
+        theta, offsets = result.x[: problem.n_free], result.x[problem.n_free :]
         success = result.status > 0
         if not success:
             break
@@ -280,15 +279,23 @@ def _trust_region(problem: ShootingProblem, settings: FitSettings, progress, say
 
 
 class _Counter:
-    """Reports each trust-region iteration like an IPOPT one (no constraints: violation 0)."""
+    """Reports each trust-region iteration like an IPOPT one (no constraints: violation 0),
+    and logs it to ``log_file``."""
 
-    def __init__(self, progress):
+    def __init__(self, progress, log_file=None):
         self.progress, self.iteration, self.previous = progress, -1, None
+        self.log = None if log_file is None else Path(log_file)
+        if self.log is not None:
+            self.log.write_text("trust-region least squares (scipy trf)\n"
+                                "iter cost max_step\n", encoding="utf-8")  # fmt: skip
 
     def __call__(self, cost, z):
         self.iteration += 1
         step = 0.0 if self.previous is None else float(np.max(np.abs(z - self.previous)))
         self.previous = z.copy()
+        if self.log is not None:
+            with self.log.open("a", encoding="utf-8") as log:
+                log.write(f"{self.iteration} {cost:.10g} {step:.4g}\n")
         if self.progress is not None:
             self.progress(self.iteration, cost, 0.0, step)
 

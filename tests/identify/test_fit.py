@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import casadi as ca
 import numpy as np
 import pytest
 import yaml
@@ -16,7 +15,6 @@ from fdident.identify.problem import ShootingProblem
 from fdident.parameters import SPECS, load_parameters, save_parameters
 from fdident.plan import TestPlan
 from fdident.rig import Traces, write_measurements
-from fdident.simulate import Simulator
 from fdident.synth import readme_text, synthesize
 
 
@@ -31,37 +29,40 @@ def off_start(truth, free, factor=0.3):
     return start
 
 
-@pytest.mark.parametrize("integrator, step, tolerance",
-                         [("radau", 1e-6, 1e-5), ("cvodes", 1e-4, 1e-2)])  # fmt: skip
-def test_sensitivities_match_finite_differences(small_traces, fd_truth, integrator, step,
-                                                tolerance):  # fmt: skip
-    """The assembled Jacobian (radau) and CasADi's (cvodes) against central differences.
-
-    CVODES's adaptive steps (rtol 1e-8) make the differences noisy: 0.2-2.6 % with a step of
-    1e-6, up to 0.4 % with 1e-4; a wrong or missing sensitivity term is off by O(1).
-    """
+def test_sensitivities_match_finite_differences(small_traces, fd_truth):
+    """The assembled Jacobians against central differences of the converged map: the lifted
+    problem's (continuity and residual rows) and the single-shooting residuals'."""
     free = ["g_PVR", "A_CO", "p_FD_crack"]
-    settings = FitSettings(integrator=integrator)
-    problem = ShootingProblem(list(small_traces), fd_truth, free, settings)
-    sim = Simulator()
-    w0 = problem.initial_guess(
-        lambda run: sim.run_measured(fd_truth, run.time, run.displacement, run.frequency, None, 100)
-    )
-    g = ca.Function("g", [problem.w], [problem.g])
+    problem = ShootingProblem(list(small_traces), fd_truth, free, FitSettings())
+    w0 = problem.initial_guess(np.full(problem.n_free, 0.05))
+
+    def g(w):
+        return problem.evaluate(w, jacobian=False)[0]
+
     jac = problem.jacobian(w0)
     rng = np.random.default_rng(1)
     nodes = rng.choice(np.arange(problem.index_nodes.start, problem.index_nodes.stop), 6)
     residuals = rng.choice(np.arange(problem.index_e.start, problem.index_e.stop), 3)
     for column in [*range(problem.n_free + problem.n_offsets), *nodes, *residuals]:
-        h = step * max(1.0, abs(w0[column]))
+        h = 1e-6 * max(1.0, abs(w0[column]))
         up, down = w0.copy(), w0.copy()
         up[column] += h
         down[column] -= h
-        finite = (np.asarray(g(up)) - np.asarray(g(down))).ravel() / (2 * h)
+        finite = (g(up) - g(down)) / (2 * h)
         exact = jac[:, [column]].toarray().ravel()
-        assert np.max(np.abs(finite - exact)) <= tolerance * max(1.0, np.max(np.abs(finite)))
-    if integrator == "radau":  # the assembled constraints are the MX graph's
-        assert np.allclose(problem.evaluate(w0)[0], np.asarray(g(w0)).ravel(), atol=1e-12)
+        assert np.max(np.abs(finite - exact)) <= 1e-5 * max(1.0, np.max(np.abs(finite)))
+    assert np.allclose(problem.evaluate(w0)[0], g(w0), atol=1e-12)
+    starts = w0[problem.first_node_indices()].reshape(len(problem.layouts), -1).T
+    z = np.concatenate([w0[problem.index_theta], w0[problem.index_offsets]])
+    _, jac_ss = problem.single_shooting(z[: problem.n_free], z[problem.n_free :], starts)
+    for column in range(z.size):
+        up, down = z.copy(), z.copy()
+        up[column] += 1e-6
+        down[column] -= 1e-6
+        r_up = problem.single_shooting(up[:3], up[3:], starts, jacobian=False)[0]
+        r_down = problem.single_shooting(down[:3], down[3:], starts, jacobian=False)[0]
+        finite = (r_up - r_down) / 2e-6
+        assert np.max(np.abs(finite - jac_ss[:, column])) <= 1e-5 * max(1.0, np.abs(finite).max())
 
 
 RECOVERY_SEEDS = (11, 12, 13)
@@ -171,7 +172,7 @@ def test_cli_fit_writes_outputs_and_stops_short_without_yaml(small_traces, fd_tr
     args = ["fit", str(data), "--params", str(start), "--free", "A_PVO", "--out", str(out)]
     assert main([*args, "--config", str(config), "--quiet", "--no-heatmap"]) == 1
     assert not (out / "fitted.yaml").exists()
-    assert (out / "fit_report.md").exists() and (out / "ipopt.log").exists()
+    assert (out / "fit_report.md").exists() and (out / "fit.log").exists()
     forced = tmp_path / "forced"
     args[-1] = str(forced)
     assert main([*args, "--config", str(config), "--quiet", "--no-heatmap", "--force"]) == 1
@@ -215,25 +216,18 @@ def test_cli_option_overrides_the_config_even_back_to_a_default(small_traces, fd
     args = ["fit", str(data), "--params", str(start), "--free", "A_PVO", "--config", str(config)]
     code = main([*args, "--option", "variant=fd", "--out", str(out), "--quiet", "--force",
                  "--no-heatmap"])  # fmt: skip
-    assert code == 1  # one IPOPT iteration does not converge; --force still writes the YAML
+    assert code == 1  # one iteration does not converge; --force still writes the YAML
     fitted = yaml.safe_load((out / "fitted.yaml").read_text(encoding="utf-8"))
     assert fitted["converged"] is False
     assert fitted["fit"]["model_options"]["variant"] == "fd"
 
 
-def test_an_unconverged_radau_newton_iteration_is_reported(small_traces, fd_truth):
-    """One Newton step per element leaves stage residuals; the fit must say so."""
-    settings = FitSettings(newton_iterations=1, max_iter=2)
-    result = fit(small_traces, fd_truth, ["A_PVO"], settings)
-    assert any("Newton iteration left a residual" in w for w in result.warnings)
-    converged = fit(small_traces, fd_truth, ["A_PVO"], FitSettings(max_iter=2))
-    assert not any("Newton" in w for w in converged.warnings)
-
-
-def test_exact_hessian_needs_cvodes():
-    with pytest.raises(ConfigError, match="cvodes"):
+def test_unknown_solver_or_hessian_is_refused():
+    with pytest.raises(ConfigError, match="solver"):
+        FitSettings(solver="newton").validate()
+    with pytest.raises(ConfigError, match="hessian"):
         FitSettings(hessian="exact").validate()
-    FitSettings(hessian="exact", integrator="cvodes").validate()
+    FitSettings(solver="ipopt", hessian="limited-memory").validate()
 
 
 def test_example_fit_start_is_the_generating_set_with_the_demo_parameters_30_percent_off():

@@ -1,101 +1,123 @@
-"""The fit's Radau IIA sample step and its compilation to C."""
+"""The fit's sample map: Radau IIA solved to convergence, sensitivities, compilation."""
 
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 import pytest
 
-from fdident.identify.compile import compiled
-from fdident.identify.radau import RadauStep
-from fdident.model.damper import DamperModel
+from fdident.errors import FitError
+from fdident.identify.compile import shared_library
+from fdident.identify.radau import TOLERANCE, RadauMap
+from fdident.model.damper import MPA, DamperModel
 from fdident.parameters import NAMES
 
+FREE = ["g_PVR", "p_PVR_crack", "A_CO", "F_0a", "k_a", "p_FD_crack"]
 
-@pytest.fixture(scope="module")
-def stiff_inputs(fd_truth):
-    """200 samples at 1 kHz of a 15 Hz, 0.5 m/s sine: the stiffest run of the plan."""
-    t = np.arange(201) * 1e-3
-    omega = 2 * np.pi * 15.0
-    x = 0.5 / omega * np.sin(omega * t)
+
+def sine_inputs(frequency, velocity, samples, rate=1000.0):
+    """Sample inputs [x_mid, v, dt] of a sine test from mid-stroke."""
+    t = np.arange(samples + 1) / rate
+    omega = 2 * np.pi * frequency
+    x = velocity / omega * np.sin(omega * t)
     return np.vstack([0.5 * (x[1:] + x[:-1]), np.diff(x) / np.diff(t), np.diff(t)])
 
 
-def trajectory(step: RadauStep, inputs, params, x0=None):
-    """States, forces [N] and Newton residuals along ``inputs`` (from rest unless ``x0``)."""
-    n_x, n_d = step.model.n_states, step.n_directions
-    run = step.sensitivity.mapaccum("run", inputs.shape[1], [0, 1], [0, 1])
-    x0 = step.model.initial_state(params) if x0 is None else x0
-    states, _, newton = run(x0, np.zeros((n_x, n_d)), inputs, params.vector())
-    force = step.model.force.map(inputs.shape[1])(states, 0, 0, params.vector())
-    return np.asarray(states), np.asarray(force).ravel(), np.asarray(newton).ravel()
+@pytest.fixture(scope="module")
+def stiff_inputs():
+    """200 samples at 1 kHz of a 15 Hz, 0.5 m/s sine: the stiffest run of the plan."""
+    return sine_inputs(15.0, 0.5, 200)
+
+
+def forces(model, states, p):
+    return np.asarray(model.force.map(states.shape[1])(states, 0, 0, p)).ravel()
 
 
 def test_two_elements_per_sample_are_resolved_and_converge(stiff_inputs, fd_truth):
     """Against 64 elements per sample, from the periodic state: 2 elements are several times
-    closer than 1, and the damped Newton iteration converges at every sample. (CasADi's
-    ``collocation`` counts its elements over the whole horizon, which once gave 1 element
-    per sample unnoticed: 29 N of force error here.)"""
-    model = DamperModel()
-    reference = RadauStep(model, [], elements=64)
-    settled = trajectory(reference, stiff_inputs, fd_truth)[0][:, -1]  # 3 cycles from rest
-    _, fine, _ = trajectory(reference, stiff_inputs, fd_truth, settled)
+    closer than 1, and every element is solved to the tolerance. (CasADi's ``collocation``
+    counts its elements over the whole horizon, which once gave 1 element per sample
+    unnoticed: 29 N of force error here.)"""
+    model, p = DamperModel(), fd_truth.vector()
+    x0 = model.initial_state(fd_truth)[:, None]
+    reference = RadauMap(model, [], elements=64)
+    settled = reference.run(x0, stiff_inputs, p, False)[0][:, -1:]
+    fine = forces(model, reference.run(settled, stiff_inputs, p, False)[0], p)
     errors = {}
     for elements in (1, 2):
-        _, force, newton = trajectory(RadauStep(model, [], elements), stiff_inputs, fd_truth,
-                                      settled)  # fmt: skip
-        assert np.max(newton) < 1e-8
-        errors[elements] = np.max(np.abs(force - fine))
+        states, _, residual = RadauMap(model, [], elements).run(settled, stiff_inputs, p, False)
+        assert np.max(residual) <= TOLERANCE
+        errors[elements] = np.max(np.abs(forces(model, states, p) - fine))
     assert errors[2] < errors[1] / 3
     assert errors[2] < 5.0  # [N], of a 1330 N peak
 
 
-def test_undamped_or_too_few_newton_steps_leave_a_residual(stiff_inputs, fd_truth):
-    """The reported Newton residual can fail: two steps are not enough on this run."""
-    *_, newton = trajectory(RadauStep(DamperModel(), [], 2, newton_iterations=2), stiff_inputs,
-                            fd_truth)  # fmt: skip
-    assert np.max(newton) > 1e-6
+@pytest.mark.parametrize("reading", ["absolute", "compression"])
+def test_converged_and_sensitivities_match_central_differences_at_the_hard_places(
+    fd_truth, reading
+):
+    """Over 15 Hz / 0.5 m/s and 6 Hz / 0.25 m/s from rest, where the rebound relief valve
+    cracks and the accumulator piston crosses its preload stop (asserted, so the test
+    sees those places), every sample converges and dx/d[x0, p] agrees with central
+    differences of the converged map. The fixed-iteration map this replaced left stage
+    residuals of 1e-4 to 1e-2 MPa at the stop, where its value and its derivatives
+    described different maps."""
+    model = DamperModel({"accumulator_reference": reading})
+    free_index = [NAMES.index(k) for k in FREE]
+    radau = RadauMap(model, free_index, 2)
+    truth = fd_truth
+    if reading == "absolute":  # a preload the pilot pressure crosses: 1 MPa on the piston
+        truth = fd_truth.replace(F_0a=1.0e6 * fd_truth["A_a"])
+    p = truth.vector()
+    for inputs in (sine_inputs(15.0, 0.5, 200), sine_inputs(6.0, 0.25, 400)):
+        x0 = model.initial_state(truth)[:, None]
+        states, sens, residual = radau.run(x0, inputs, p)
+        assert np.max(residual) <= TOLERANCE
+        y = model.evaluate_outputs(states, inputs[0], inputs[1], p)
+        drop = (y["rebound_pressure"] - y["compression_pressure"]) / MPA
+        assert np.any(np.abs(drop - truth["p_PVR_crack"] / MPA) < 0.1)  # at cracking
+        reference = y["compression_pressure"] if reading == "compression" else 0.0
+        net = (y["pilot_pressure"] - reference) * truth["A_a"] - truth["F_0a"]
+        rest = (truth["p_g0"] if reading == "absolute" else 0.0) * truth["A_a"] - truth["F_0a"]
+        assert min(rest, net.min()) <= 0 < net.max()  # leaves (or reseats on) the stop
+        for d in range(radau.n_directions):
+            dx, dp = np.zeros((model.n_states, 1)), np.zeros(len(p))
+            if d < model.n_states:
+                dx[d] = h = 1e-6
+            else:
+                index = free_index[d - model.n_states]
+                dp[index] = h = 1e-6 * p[index]
+            up = radau.run(x0 + dx, inputs, p + dp, False)[0]
+            down = radau.run(x0 - dx, inputs, p - dp, False)[0]
+            finite = (up - down) / (2 * h)
+            scale = np.abs(finite).max() + 1e-9
+            assert np.max(np.abs(sens[:, :, d] - finite) / scale) < 1e-4, (reading, d)
 
 
-def test_sensitivities_match_finite_differences_of_the_step(stiff_inputs, fd_truth):
-    model = DamperModel()
-    free = [NAMES.index("A_CO"), NAMES.index("g_PVR")]
-    step = RadauStep(model, free, 2)
-    x0 = model.initial_state(fd_truth) + np.array([0.3, -0.1, 0.05, 0.2])
-    u, p = stiff_inputs[:, 40], np.array(fd_truth.vector())
-    seed = np.eye(model.n_states, step.n_directions)
-    _, sens, _ = (np.asarray(a) for a in step.sensitivity(x0, seed, u, p))
-    for direction in range(step.n_directions):
-        dx, dp = np.zeros(model.n_states), np.zeros(len(p))
-        if direction < model.n_states:
-            dx[direction] = h = 1e-6
-        else:
-            index = free[direction - model.n_states]
-            dp[index] = h = 1e-6 * p[index]
-        up = np.asarray(step.value(x0 + dx, u, p + dp)).ravel()
-        down = np.asarray(step.value(x0 - dx, u, p - dp)).ravel()
-        finite = (up - down) / (2 * h)
-        assert np.allclose(sens[:, direction], finite, rtol=1e-5, atol=1e-7 * np.abs(finite).max())
+def test_chains_run_in_parallel_equal_chains_run_alone(fd_truth, stiff_inputs):
+    model, p = DamperModel(), fd_truth.vector()
+    x0 = model.initial_state(fd_truth)[:, None] + np.array([[0.0, 0.1, 0.2]])
+    inputs = np.hstack([stiff_inputs[:, :100]] * 3)
+    together = RadauMap(model, [NAMES.index("A_CO")], 2, threads=2).run(x0, inputs, p)
+    for k in range(3):
+        alone = RadauMap(model, [NAMES.index("A_CO")], 2, threads=1).run(
+            x0[:, k : k + 1], stiff_inputs[:, :100], p
+        )
+        assert np.array_equal(together[0][:, k * 100 : (k + 1) * 100], alone[0])
+        assert np.array_equal(together[1][:, k * 100 : (k + 1) * 100], alone[1])
 
 
-def test_compiled_step_equals_the_virtual_machine_and_is_cached(tmp_path, monkeypatch):
+def test_the_library_is_compiled_once_and_cached(tmp_path, monkeypatch):
     monkeypatch.setenv("FDIDENT_CACHE", str(tmp_path))
-    x = ca.SX.sym("x", 2)
-    f = ca.Function("cached_square", [x], [ca.vertcat(x[0] ** 2, ca.sin(x[1]))])
-    c = compiled(f)
-    assert isinstance(c, ca.Function) and c.class_name() == "External"
-    assert np.allclose(np.asarray(c([1.5, 0.3])), np.asarray(f([1.5, 0.3])))
-    assert len(list(tmp_path.glob("cached_square_*.so"))) == 1
-    compiled(f)  # a second call loads the same library
-    assert len(list(tmp_path.glob("cached_square_*.so"))) == 1
+    source = "int cached_answer(void) { return 42; }\n"
+    first = shared_library("cached_answer", source)
+    assert first.exists() and first.parent == tmp_path
+    assert shared_library("cached_answer", source) == first
+    assert len(list(tmp_path.glob("cached_answer_*.so"))) == 1
 
 
-def test_without_a_compiler_the_step_runs_uncompiled_with_a_warning(tmp_path, monkeypatch):
+def test_without_a_compiler_the_fit_says_so(tmp_path, monkeypatch):
     monkeypatch.setenv("FDIDENT_CACHE", str(tmp_path))
     monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
-    x = ca.SX.sym("x")
-    f = ca.Function("uncompiled_square", [x], [x**2])
-    with pytest.warns(UserWarning, match="uncompiled"):
-        c = compiled(f)
-    assert c.class_name() == "SXFunction"
+    with pytest.raises(FitError, match="no-such-compiler"):
+        shared_library("never_built", "int f(void) { return 0; }\n")
     assert not list(tmp_path.glob("*.so"))

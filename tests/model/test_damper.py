@@ -39,7 +39,8 @@ def _balance_residual(model, params, state, x, v):
     v_r = params["V_r0"] - annulus * x
     v_c = params["V_c0"] + params["A_p"] * x
     beta = params["beta"]
-    stored = (v_r * ds[0] + v_c * ds[1] + y["accumulator_volume"] * ds[2]) * 1e6 / beta
+    # The pilot chamber's oil is compressed at its dead volume V_a0 (docs/model.md).
+    stored = (v_r * ds[0] + v_c * ds[1] + params["V_a0"] * ds[2]) * 1e6 / beta
     # With the spring side vented to the compression chamber, its oil volume shrinks by what the
     # accumulator gains; referenced to zero, the spring side holds no oil.
     spring_side = -dv_acc if model.options.accumulator_reference == "compression" else 0.0
@@ -100,3 +101,24 @@ def test_stroke_from_volumes_and_areas(tab1):
     low, high = DamperModel.stroke(tab1)
     assert low == pytest.approx(-78.6e-3, abs=0.05e-3)
     assert high == pytest.approx(78.6e-3, abs=0.05e-3)
+
+
+@pytest.mark.parametrize("reference", ["absolute", "compression"])
+def test_conservation_form_is_the_same_ode(tab1, reference):
+    """rhs = (∂storage/∂state)⁻¹·flux at random states, the accumulator on and off its stop:
+    the fit's sample map integrates storage/flux, the simulator rhs, and both must be one
+    model. Storing the pilot oil at V_acc instead of V_a0 would break it by ~1e-5."""
+    model = DamperModel({"accumulator_reference": reference})
+    p = tab1.vector()
+    jac = ca.Function("M", [model.state, model.displacement, model.p],
+                      [ca.jacobian(model.storage(model.state, model.displacement, model.p),
+                                   model.state)])  # fmt: skip
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        state = np.array([rng.uniform(0.3, 4.0), rng.uniform(0.3, 2.5), rng.uniform(0.2, 3.0),
+                          rng.uniform(-5, 5)])  # fmt: skip
+        x, v = rng.uniform(-0.05, 0.05), rng.uniform(-0.5, 0.5)
+        rhs = np.asarray(model.rhs(state, x, v, p)).ravel()
+        flux = np.asarray(model.flux(state, x, v, p)).ravel()
+        from_storage = np.linalg.solve(np.asarray(jac(state, x, p)), flux)
+        np.testing.assert_allclose(from_storage, rhs, rtol=1e-9, atol=1e-9)
