@@ -61,6 +61,10 @@ def interruptible() -> Iterator[None]:
     previous = {signum: signal.signal(signum, _on_signal) for signum in _SIGNALS}
     try:
         yield
+    except Exception as exc:
+        if _received:  # the signal surfaced as another error (raised inside a C extension)
+            raise Interrupted(_received[0]) from exc
+        raise
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)

@@ -84,6 +84,17 @@ def synthesize(
     return Traces(tuple(runs), name=plan.name, metadata=metadata), skipped
 
 
+def perturbed(params: ParameterSet, names, seed: int, factor: float = 2.0) -> ParameterSet:
+    """A damper unseen by the defaults: each of ``names`` multiplied by a log-uniform factor in
+    [1/factor, factor], seeded (one seed, one damper). For families of blind fits."""
+    if factor < 1:
+        raise ConfigError(f"factor must be >= 1, got {factor}")
+    rng = np.random.default_rng(seed)
+    spread = math.log(factor)
+    return params.replace(**{k: params[k] * math.exp(rng.uniform(-spread, spread))
+                             for k in names})  # fmt: skip
+
+
 def readme_text(params_source: str, plan_name: str, command: str, **settings) -> str:
     """README of a synthetic data set: says it is synthetic and how it was made."""
     lines = [

@@ -51,6 +51,12 @@ def add_parser(subparsers) -> None:
         "--spread", type=float, default=2.0,
         help="multi-start box: factor around each start value (default 2)",
     )  # fmt: skip
+    parser.add_argument(
+        "--compare-options", action="append", default=[], metavar="NAME=V1,V2",
+        help="fit every candidate reading (e.g. accumulator_reference=absolute,compression; "
+        "repeatable: all combinations), rank them by BIC against the noise estimated from the "
+        "data and keep the best; compare_options.csv lists them",
+    )  # fmt: skip
     parser.add_argument("--quiet", action="store_true", help="no per-iteration progress")
     parser.set_defaults(run=run)
 
@@ -58,6 +64,7 @@ def add_parser(subparsers) -> None:
 def run(args) -> int:
     from fdident.analysis.report import heatmap_report
     from fdident.identify.multistart import latin_hypercube_starts, multistart
+    from fdident.identify.select import compare_readings, parse_candidates
     from fdident.identify.solve import FitSettings, fit
     from fdident.parameters import load_parameters
     from fdident.rig import read_measurements
@@ -74,6 +81,7 @@ def run(args) -> int:
         raise FitError(f"--multistart must be >= 0, got {args.multistart}")
     if args.multistart:  # refuse a bad spread before any fitting
         latin_hypercube_starts(start, free, 1, args.seed, args.spread, settings.scaling)
+    candidates = parse_candidates(args.compare_options) if args.compare_options else None
     traces = read_measurements(args.measurements, stroke=stroke_amplitude(start))
     say = progress_printer(args.quiet)
     for warning in traces.warnings:
@@ -91,9 +99,26 @@ def run(args) -> int:
         return result
 
     with staged_output(args.out) as staging:
-        result = fit_unless_interrupted(traces, start, free, settings, progress=progress,
-                                        log_file=staging / "fit.log", message=say)  # fmt: skip
-        report = result.report()
+        if candidates:
+            selection = compare_readings(fit_unless_interrupted, traces, start, free, settings,
+                                         candidates, message=say, progress=progress,
+                                         log_file=staging / "fit.log")  # fmt: skip
+            selection.table.to_csv(staging / "compare_options.csv", index=False,
+                                   float_format="%.8g")  # fmt: skip
+            result = selection.best
+            settings = result.settings
+            result.provenance["reading_selection"] = {
+                "kept": str(selection.table.iloc[0]["reading"]), "margin": selection.margin(),
+                "candidates": [
+                    {k: (v.item() if hasattr(v, "item") else v) for k, v in row.items()}
+                    for row in selection.table.to_dict(orient="records")
+                ],
+            }  # fmt: skip
+            say(f"kept {selection.table.iloc[0]['reading']} ({selection.margin()})")
+        else:
+            result = fit_unless_interrupted(traces, start, free, settings, progress=progress,
+                                            log_file=staging / "fit.log", message=say)  # fmt: skip
+        report = result.report() + (selection.report() if candidates else "")
         if args.multistart:
             starts = multistart(fit_unless_interrupted, traces, start, free, args.multistart,
                                 args.seed, args.spread, settings, first=result,

@@ -12,6 +12,7 @@ import pandas as pd
 
 from fdident import __version__
 from fdident.errors import ConvergenceError
+from fdident.identify.adequacy import Adequacy, assess
 from fdident.identify.uncertainty import Uncertainty, t_quantile
 from fdident.parameters import SPECS, ParameterSet, parameters_document, write_yaml
 from fdident.units import from_si
@@ -39,7 +40,9 @@ class FitResult:
     force_scale: float
     run_rms: dict[str, float]  # per-run RMS residual [N]
     fitted_traces: dict[str, pd.DataFrame] = field(repr=False)
+    adequacy: Adequacy | None = None
     settings: object = None
+    provenance: dict = field(default_factory=dict)  # more entries for fitted.yaml's ``fit``
 
     @property
     def warnings(self) -> list[str]:
@@ -99,6 +102,7 @@ class FitResult:
             force_scale=problem.force_scale,
             run_rms=rms,
             fitted_traces=traces,
+            adequacy=assess(problem.runs, traces),
             settings=settings,
         )
 
@@ -127,6 +131,13 @@ class FitResult:
                 },
                 "force_offsets_N": self.offsets,
                 "run_rms_residual_N": self.run_rms,
+                "adequacy": None
+                if self.adequacy is None
+                else {
+                    "adequate": self.adequacy.adequate,
+                    "rms_residual_over_noise": round(self.adequacy.ratio, 4),
+                    "verdict": self.adequacy.verdict(),
+                },
                 "warnings": list(self.warnings),
                 "model_options": settings.get("model_options", {}),
                 "settings": settings,
@@ -134,6 +145,7 @@ class FitResult:
                 "fdident_version": __version__,
                 "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
                 "wall_time_s": round(self.wall_time, 2),
+                **self.provenance,
             },
         )
         for name in self.free:
@@ -178,6 +190,8 @@ class FitResult:
                 f"{conv(self.parameters[name]):.5g} | {conv(self.std_error[name]):.3g} | "
                 f"[{conv(low):.5g}, {conv(high):.5g}] |"
             )
+        if self.adequacy is not None:
+            lines += ["", "## Adequacy", "", f"- {self.adequacy.verdict()}"]
         lines += ["", "## Identifiability and warnings", ""]
         lines += [f"- {w}" for w in self.warnings] or ["- no warnings"]
         if len(self.free) > 1:
@@ -189,11 +203,25 @@ class FitResult:
             "",
             "## Runs",
             "",
-            "| run | RMS residual [N] | force offset [N] |",
-            "|---|---|---|",
+            "Noise σ is estimated from each record alone (fdident.analysis.noise); the ratios "
+            "are RMS residual / σ overall, in rebound (F > 0) and in compression, and of the "
+            "residual that repeats every cycle (systematic; fdident.identify.adequacy).",
+            "",
+            "| run | RMS residual [N] | noise σ [N] | ratio | rebound | compression "
+            "| systematic | force offset [N] |",
+            "|---|---|---|---|---|---|---|---|",
         ]
+        table = None if self.adequacy is None else self.adequacy.table.set_index("run")
         for name, rms in self.run_rms.items():
             offset = self.offsets.get(name)
             shown = "-" if offset is None else f"{offset:+.2f} ± {self.offset_std_error[name]:.2f}"
-            lines.append(f"| {name} | {rms:.3g} | {shown} |")
+            if table is None:
+                noise = "- | - | - | - | -"
+            else:
+                row = table.loc[name]
+                flag = " **misfit**" if row["misfit"] else ""
+                ratios = (f"{row['ratio_rebound']:.2f} | {row['ratio_compression']:.2f} | "
+                          f"{row['systematic']:.2f}{flag}")  # fmt: skip
+                noise = f"{row['noise_sigma [N]']:.3g} | {row['ratio']:.2f} | {ratios}"
+            lines.append(f"| {name} | {rms:.3g} | {noise} | {shown} |")
         return "\n".join(lines) + "\n"

@@ -1,0 +1,108 @@
+"""Choose the model reading from the data: fit each candidate, compare by BIC.
+
+When the structure is uncertain (``accumulator_reference``, ``relief_law``, ``fd_area``, …),
+every combination of the candidate option values is fitted with the same data, start and
+free parameters. Each fit is scored by
+
+    χ² = Σ_runs Σ_samples (r / σ_run)²,   AIC = χ² + 2k,   BIC = χ² + k·ln n,
+
+with σ_run the force noise estimated from the run itself
+(:func:`fdident.analysis.noise.estimate_noise`), k the free parameters plus the offsets and
+n the residual samples (Gaussian noise of known level). The converged fit of lowest BIC is
+kept; how much it won by is reported as ΔBIC to the runner-up (> 10: very strong evidence).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pandas as pd
+
+from fdident.analysis.noise import estimate_noise
+from fdident.errors import FitError
+from fdident.model.damper import ModelOptions
+
+
+def parse_candidates(pairs: list[str]) -> dict[str, list[str]]:
+    """``["accumulator_reference=absolute,compression", ...]`` -> {name: [values]}."""
+    candidates: dict[str, list[str]] = {}
+    for pair in pairs:
+        name, sep, values = pair.partition("=")
+        name = name.strip()
+        choices = [v.strip() for v in values.split(",") if v.strip()]
+        if not sep or not name or not choices:
+            raise FitError(f"--compare-options {pair!r} is not of the form name=value1,value2")
+        if name in candidates:
+            raise FitError(f"--compare-options names {name!r} twice")
+        if len(set(choices)) != len(choices):
+            raise FitError(f"--compare-options {pair!r} repeats a value")
+        for value in choices:  # validate every candidate before any fitting
+            ModelOptions.from_mapping({name: value})
+        candidates[name] = choices
+    if not candidates:
+        raise FitError("--compare-options needs at least one name=value1,value2")
+    return candidates
+
+
+@dataclass
+class Selection:
+    """Every candidate's fit and score; ``best`` is the converged fit of lowest BIC."""
+
+    results: list
+    table: pd.DataFrame
+    best: object
+
+    def report(self) -> str:
+        lines = ["", "## Model reading chosen from the data", "",
+                 "| reading | converged | cost | χ² | RMS residual / noise | AIC | BIC | ΔBIC |",
+                 "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+        for _, row in self.table.iterrows():
+            lines.append(
+                f"| {row['reading']} | {'yes' if row['converged'] else 'no'} | "
+                f"{row['cost']:.6g} | {row['chi2']:.6g} | {row['noise_ratio']:.3f} | "
+                f"{row['aic']:.6g} | {row['bic']:.6g} | {row['delta_bic']:.3g} |"
+            )
+        lines += ["", f"Kept: **{self.table.iloc[0]['reading']}** ({self.margin()})."]
+        return "\n".join(lines) + "\n"
+
+    def margin(self) -> str:
+        if len(self.table) < 2 or not np.isfinite(self.table.iloc[1]["delta_bic"]):
+            return "the only converged candidate"
+        return f"ΔBIC {self.table.iloc[1]['delta_bic']:.3g} to {self.table.iloc[1]['reading']}"
+
+
+def compare_readings(fit, traces, start, free, settings, candidates: dict[str, list[str]],
+                     message=None, **fit_kwargs) -> Selection:  # fmt: skip
+    """Fit every combination of the candidate option values with ``fit(traces, start, free,
+    settings, **fit_kwargs)`` and rank them by BIC."""
+    say = message or (lambda text: None)
+    sigma = {run.name: max(estimate_noise(run).sigma, 1e-12) for run in traces}
+    names = list(candidates)
+    results, rows = [], []
+    for values in itertools.product(*(candidates[n] for n in names)):
+        reading = dict(zip(names, values, strict=True))
+        label = ", ".join(f"{k}={v}" for k, v in reading.items())
+        say(f"fitting with {label}")
+        options = ModelOptions.from_mapping({**settings.model_options, **reading}).as_dict()
+        result = fit(traces, start, free, replace(settings, model_options=options),
+                     message=message, **fit_kwargs)  # fmt: skip
+        chi2, n = 0.0, 0
+        for name, frame in result.fitted_traces.items():
+            r = frame["fitted_force [N]"].to_numpy() - frame["measured_force [N]"].to_numpy()
+            chi2 += float(np.sum((r / sigma[name]) ** 2))
+            n += r.size
+        k = len(free) + len(result.offsets)
+        ratio = result.adequacy.ratio if result.adequacy is not None else math.nan
+        results.append(result)
+        rows.append({"reading": label, "converged": result.success, "cost": result.final_cost,
+                     "chi2": chi2, "noise_ratio": ratio, "aic": chi2 + 2 * k,
+                     "bic": chi2 + k * math.log(max(n, 1)), "index": len(results) - 1})  # fmt: skip
+    table = pd.DataFrame(rows)
+    table["rank_bic"] = np.where(table["converged"], table["bic"], np.inf)
+    table = table.sort_values("rank_bic", kind="stable").reset_index(drop=True)
+    table["delta_bic"] = table["rank_bic"] - table["rank_bic"].iloc[0]
+    best = results[int(table.iloc[0]["index"])]
+    return Selection(results, table.drop(columns=["rank_bic", "index"]), best)
