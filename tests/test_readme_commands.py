@@ -1,7 +1,7 @@
 """Every ``fdident`` command of the README's CLI tour runs (so the README cannot rot).
 
 Outputs are redirected into a temporary folder; the two optimisations are capped (the
-fit at 3 IPOPT iterations, the peak fit at 20 evaluations) to keep the test short. Capped,
+fit at 3 evaluations, the peak fit at 20) to keep the test short. Capped,
 neither converges (the fit starts 30 % off, the peak fit needs more than 20 evaluations), and
 an optimisation that stops unconverged exits with code 1 by design (it still writes its
 report): so ``fit`` and ``fit-peaks`` must exit 1 here, every other command 0.
@@ -35,7 +35,11 @@ def test_readme_lists_every_command():
 @pytest.mark.parametrize(
     "command",
     readme_commands(),
-    ids=lambda c: shlex.split(c)[1] + ("-multistart" if "--multistart" in c else ""),
+    ids=lambda c: (
+        shlex.split(c)[1]
+        + ("-multistart" if "--multistart" in c else "")
+        + ("-readings" if "--compare-options" in c else "")
+    ),
 )
 def test_readme_command_runs(command, tmp_path, monkeypatch):
     monkeypatch.chdir(ROOT)

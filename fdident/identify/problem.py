@@ -367,9 +367,9 @@ class ShootingProblem:
                  max_cycles: int = SimulationSettings.max_cycles) -> list:  # fmt: skip
         """(states, force [N]) of every run with the fit's sample map at the parameters θ.
 
-        Each run starts from the periodic state of its first cycle: the cycle is repeated until
-        both force peaks change by less than ``steady_tolerance`` [N]. Runs of equal length
-        are simulated together, in parallel.
+        Each run starts from the periodic state of its first cycle: the cycle is repeated from
+        rest until both force peaks change by less than ``steady_tolerance`` [N]. Runs of
+        equal length are simulated together, in parallel.
         """
         p, L, n_x = self.parameter_values(theta), self.samples_per_interval, self.model.n_states
         state0 = self.model.initial_state(ParameterSet(dict(zip(NAMES, p, strict=True))))

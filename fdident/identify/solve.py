@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -28,6 +29,16 @@ NEWTON_WARNING = 1e-8  # largest acceptable stage residual of the sample map [MP
 # of the example set ended at costs from 983 to 2330; with it, all at 902.80.
 REPIN_TOLERANCE = 1e-2
 MAX_REPINNING = 3
+# The trust region stops early in the long, curved valley of the FD branch (p_FD_crack, F_0a,
+# p_max correlated): its radius shrinks where the Gauss-Newton model is poor and its own
+# `ftol` test then ends the solve. Measured on a blind damper: one solve stopped at cost
+# 3691.8; restarted from each solution (fresh radius and Jacobian scaling), the costs were
+# 7868, 4357, 3862, 3719, 3683, ... and after 12 solves 3662.45, at the optimum found from the
+# truth (3662.6). With ftol 1e-13 instead, one solve crept along the valley and ran out of
+# evaluations at 150. So each solution is restarted until the cost falls by less than
+# RESTART_TOLERANCE (relative) and the pinned first nodes stay (MAX_TRUST_REGION_SOLVES).
+RESTART_TOLERANCE = 1e-5
+MAX_TRUST_REGION_SOLVES = 20
 
 
 @dataclass
@@ -236,7 +247,8 @@ def _trust_region(problem: ShootingProblem, settings: FitSettings, progress, say
     low = np.concatenate([low_theta, np.full(problem.n_offsets, -peak)])
     high = np.concatenate([high_theta, np.full(problem.n_offsets, peak)])
     counter = _Counter(progress, log_file)
-    for attempt in range(MAX_REPINNING + 1):
+    previous = cost = math.inf  # so that the first solve is always followed by a restart
+    for attempt in range(MAX_TRUST_REGION_SOLVES):
         say(f"simulating {'the start' if attempt == 0 else 'the fit'} through "
             f"{len(problem.runs)} measured inputs")  # fmt: skip
         w0 = problem.initial_guess(theta)
@@ -245,9 +257,10 @@ def _trust_region(problem: ShootingProblem, settings: FitSettings, progress, say
             offsets = w0[problem.index_offsets]
         else:
             moved = float(np.max(np.abs(w0[pinned] - pinned_at)))
-            if moved < REPIN_TOLERANCE:
+            if moved < REPIN_TOLERANCE and previous - cost <= RESTART_TOLERANCE * cost:
                 break
-            say(f"re-pinning each run's first node at the fitted parameters (moved {moved:.2g})")
+            say(f"restarting from the fit: first nodes re-pinned (moved {moved:.2g}), cost "
+                f"{previous:.8g} -> {cost:.8g}")  # fmt: skip
         pinned_at = w0[pinned]
         starts = pinned_at.reshape(n_runs, n_x).T
 
@@ -266,9 +279,14 @@ def _trust_region(problem: ShootingProblem, settings: FitSettings, progress, say
                                max_nfev=settings.max_iter)  # fmt: skip
         iterations += int(result.njev)
         theta, offsets = result.x[: problem.n_free], result.x[problem.n_free :]
+        previous, cost = cost, float(result.cost)
+        say(f"trust region: {result.message} (status {result.status}, {result.nfev} evaluations)")
         success = result.status > 0
         if not success:
             break
+    else:
+        success = False  # still moving after MAX_TRUST_REGION_SOLVES solves
+        result.message = f"still improving after {MAX_TRUST_REGION_SOLVES} restarts"
     w = problem.initial_guess(theta)
     w[problem.index_offsets] = offsets
     g = problem.evaluate(w, jacobian=False)[0]
