@@ -183,7 +183,8 @@ def run_one(d: dict, free_key: str, traces_runs, start: ParameterSet) -> dict:
     row.update({f"d_{k}": v for k, v in fitted.items()})
     worst, beyond = se_errors(result, d["truth"], free)
     row.update(max_se=worst, beyond3=beyond, n_warnings=len(result.warnings),
-               warnings=list(result.warnings))  # fmt: skip
+               warnings=list(result.warnings), adequate=result.adequacy.adequate,
+               noise_ratio=result.adequacy.ratio)  # fmt: skip
     row["param_err"] = {k: result.parameters[k] / d["truth"][k] - 1 for k in free}
     return row
 
@@ -252,8 +253,8 @@ def write_outputs(rows, family, args, header_extra: str, started: float) -> str:
         "## Fits",
         "",
         "| # | reading | free | runs | converged | status | iter | wall [s] | δ reb mean/max "
-        "| δ comp mean/max | max \\|Δ\\|/SE | beyond 3 SE | warnings |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| δ comp mean/max | max \\|Δ\\|/SE | beyond 3 SE | adequacy | warnings |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
@@ -262,7 +263,8 @@ def write_outputs(rows, family, args, header_extra: str, started: float) -> str:
             f"{r['wall']:.0f} | {fmt(r.get('d_reb_mean'))} / {fmt(r.get('d_reb_max'))} | "
             f"{fmt(r.get('d_comp_mean'))} / {fmt(r.get('d_comp_max'))} | "
             f"{fmt(r.get('max_se'), '.3g')} | {', '.join(r.get('beyond3', [])) or '–'} | "
-            f"{r.get('n_warnings', '–')} |"
+            f"{'adequate' if r.get('adequate') else 'NOT adequate'} "
+            f"({fmt(r.get('noise_ratio'), '.2f')}) | {r.get('n_warnings', '–')} |"
         )
     lines += ["", "## Overall", ""]
     for key in args.free_keys:
@@ -291,7 +293,8 @@ def write_outputs(rows, family, args, header_extra: str, started: float) -> str:
     (OUT / args.md).write_text(text)
     columns = ["damper", "reading", "free", "runs", "ratio", "fd_open", "success", "status",
                "iterations", "wall", "d_reb_mean", "d_reb_max", "d_comp_mean", "d_comp_max",
-               "d_failed", "max_se", "beyond3", "n_warnings", "warnings"]  # fmt: skip
+               "d_failed", "max_se", "beyond3", "adequate", "noise_ratio", "n_warnings",
+               "warnings"]  # fmt: skip
     with open(OUT / args.csv, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(columns)

@@ -1,7 +1,5 @@
-# Fit settings for the 100 Hz MR-damper data (measurements/labcontrol-mr-damper):
-# 20 samples per shooting interval instead of 2 at the default 20 ms, and the displacement
-# low-pass capped by the sampling rate (0.4 x 100 Hz).
-interval: 0.2
-input_cutoff: 40.0
-max_iter: 150
+# Fit settings for the MR-damper data (measurements/labcontrol-mr-damper): the default
+# settings (configs/fit.yaml) with the conventional variant, since an MR damper has no FD
+# branch. At 100 Hz the defaults already give 20-sample (0.2 s) shooting intervals and cap
+# the displacement low-pass at 0.4 x the sampling rate (40 Hz).
 model_options: {variant: conventional}

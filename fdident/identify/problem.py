@@ -31,6 +31,7 @@ from fdident.simulate import SimulationSettings, filter_displacement
 
 PRESSURE_BOUNDS = (1e-3, 60.0)  # node pressures [MPa]
 PINNED_FIRST_NODE_STATES = (0, 1, 2, 3)  # every state of a run's first node
+MIN_INTERVAL_SAMPLES = 20
 
 
 @dataclass
@@ -78,7 +79,10 @@ class ShootingProblem:
     def _layout(self):
         s = self.settings
         dts = np.concatenate([np.diff(r.time) for r in self.runs])
-        self.samples_per_interval = max(1, int(round(s.interval / float(np.median(dts)))))
+        # At least MIN_INTERVAL_SAMPLES per interval, whatever the sampling rate: the first
+        # interval of each run is its burn-in, and at 100 Hz 20 ms would be two samples.
+        self.samples_per_interval = max(MIN_INTERVAL_SAMPLES,
+                                        int(round(s.interval / float(np.median(dts)))))  # fmt: skip
         L = self.samples_per_interval
         peak = max(float(np.max(np.abs(r.force))) for r in self.runs)
         self.force_scale = s.force_scale or max(1.0, 0.01 * peak)

@@ -48,7 +48,8 @@ class FitSettings:
     Attributes
     ----------
     interval
-        Shooting-interval length [s] (rounded to whole samples).
+        Shooting-interval length [s], rounded to whole samples and at least 20 of them (the
+        first interval of each run is burn-in, without residuals).
     samples_per_cycle
         Residual budget per cycle: residuals at every k-th sample so that about this many
         remain per cycle (0 = every sample). The integration always uses every sample.
