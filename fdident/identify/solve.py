@@ -259,7 +259,7 @@ def _trust_region(problem: ShootingProblem, settings: FitSettings, progress, say
         else:
             moved = float(np.max(np.abs(w0[pinned] - pinned_at)))
             if moved < REPIN_TOLERANCE and previous - cost <= RESTART_TOLERANCE * cost:
-                break
+                break  # w0 is the fit's point: simulated at the final θ
             say(f"restarting from the fit: first nodes re-pinned (moved {moved:.2g}), cost "
                 f"{previous:.8g} -> {cost:.8g}")  # fmt: skip
         pinned_at = w0[pinned]
@@ -282,13 +282,14 @@ def _trust_region(problem: ShootingProblem, settings: FitSettings, progress, say
         theta, offsets = result.x[: problem.n_free], result.x[problem.n_free :]
         previous, cost = cost, float(result.cost)
         say(f"trust region: {result.message} (status {result.status}, {result.nfev} evaluations)")
+        w0 = None  # simulated before this solve, stale now
         success = result.status > 0
         if not success:
             break
     else:
         success = False  # still moving after MAX_TRUST_REGION_SOLVES solves
         result.message = f"still improving after {MAX_TRUST_REGION_SOLVES} restarts"
-    w = problem.initial_guess(theta)
+    w = problem.initial_guess(theta) if w0 is None else w0
     w[problem.index_offsets] = offsets
     g = problem.evaluate(w, jacobian=False)[0]
     w[problem.index_e] += g[problem.n_continuity :]  # residuals with the fitted offsets
