@@ -13,9 +13,13 @@ residual's phase average (corrected for the random part left in a mean of few cy
 the nonlinear valve laws it biases the force, most at the lowest velocities (measured: up to
 0.7 σ at 0.05 m/s with 0.01 mm of noise and the generating model). The fit is therefore
 called adequate unless more than ``MISFIT_SHARE`` of the runs are misfit or the overall RMS
-residual exceeds ``TOTAL_LIMIT`` × the RMS noise. On a blind damper (24 runs, vented
-accumulator) the generating reading gave 3 misfit runs (all at 0.05 m/s) and a ratio of
-1.02; the absolute reading gave 16 runs, across all velocities, and 1.25.
+residual exceeds ``TOTAL_LIMIT`` × the RMS noise. Measured with the generating model: a
+blind damper (24 runs, vented accumulator) 3 misfit runs (all at 0.05 m/s), ratio 1.02;
+the bundled example set 3 of 9 runs (two at 0.05 m/s), 1.05; ten blind dampers of 74 runs,
+1.06-1.12. With the wrong (absolute) reading the 24-run damper gave 16 misfit runs, across
+all velocities, and 1.25; the MR damper fitted with the hydraulic model 10 of 10 and 12.
+A fixed parameter that the free ones can compensate (k_a and p_max left at Tab. 1 on the
+ten dampers) gave 1.08-1.13: that misspecification does not show in the forces at all.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ import pandas as pd
 from fdident.analysis.noise import estimate_noise
 
 SYSTEMATIC_LIMIT = 0.5  # systematic RMS residual / noise σ above which a run is misfit
-MISFIT_SHARE = 0.25  # more misfit runs than this share: the fit is not adequate
+MISFIT_SHARE = 0.5  # more misfit runs than this share: the fit is not adequate
 TOTAL_LIMIT = 1.15  # overall RMS residual / RMS noise above which the fit is not adequate
 
 
