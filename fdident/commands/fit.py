@@ -22,11 +22,12 @@ def add_parser(subparsers) -> None:
         help="fit damper parameters to rig traces (trust-region least squares or IPOPT)",
         description=(
             "Fit the free parameters to every run of a canonical rig data folder at once: "
-            "multiple-shooting least squares through the measured displacement, solved by "
-            "IPOPT (lifted Gauss-Newton). Writes fitted.yaml (a valid --params file, with "
-            "standard errors, 95 %% CIs and correlations), fit_report.md, the fitted traces, "
-            "IPOPT's log and the relative-error heatmap report. A fit that does not converge "
-            "exits with code 1 and writes no fitted.yaml unless --force."
+            "least squares through the measured displacement on a converged Radau sample "
+            "map, by trust region (default; solver: ipopt in --config for lifted multiple "
+            "shooting). Writes fitted.yaml (a valid --params file, with standard errors, "
+            "95 % CIs, correlations and the adequacy verdict), fit_report.md, the fitted "
+            "traces, the solver's log (fit.log) and the relative-error heatmap report. A fit "
+            "that does not converge exits with code 1 and writes no fitted.yaml unless --force."
         ),
     )
     parser.add_argument("measurements", type=Path, metavar="MEASUREMENTS_DIR")
@@ -93,7 +94,7 @@ def run(args) -> int:
         say(f"{iteration:5d} {cost:12.6g} {violation:14.3g} {step:10.3g}")
 
     def fit_unless_interrupted(*fit_args, **fit_kwargs):
-        # IPOPT stops on a signal and returns a failed result; do not go on from it.
+        # A solver may stop on a signal and return a failed result; do not go on from it.
         result = fit(*fit_args, **fit_kwargs)
         check_interrupted()
         return result
