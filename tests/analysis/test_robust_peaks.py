@@ -20,7 +20,7 @@ from fdident.analysis.metrics import (
 from fdident.analysis.report import floor_frame, heatmap_report
 from fdident.commands.common import measured_run_simulator
 from fdident.parameters import load_parameters
-from fdident.plan import load_plan
+from fdident.plan import TestPlan
 from fdident.simulate import Simulator
 from fdident.synth import synthesize
 
@@ -52,9 +52,11 @@ def test_phase_average_of_a_noisy_sine_with_offset():
 
 @pytest.fixture(scope="module")
 def at_truth():
-    """Fig. 9 set, example plan, 1 % noise, compared with its own generating parameters."""
+    """Fig. 9 set, the example plan's runs at 6 and 12 Hz and >= 0.15 m/s (those Eq. 24 is
+    read on; 2 Hz at 10 kHz took most of the time), 1 % noise, against its own generating
+    parameters."""
     params = load_parameters(CONFIGS / "paper_fig9_fit.yaml")
-    plan = load_plan(CONFIGS / "example_plan.yaml")
+    plan = TestPlan.grid([6.0, 12.0], [0.15, 0.5], name="example, 6 and 12 Hz")
     simulate = measured_run_simulator(Simulator(), params)
     out = {}
     for rate in (1000.0, 10000.0):
@@ -105,7 +107,8 @@ def test_heatmap_report_prints_the_floor_and_takes_offsets(at_truth, tmp_path):
     )
     assert report.peaks == "robust"
     text = (tmp_path / "out" / "report.md").read_text()
-    assert "noise floor of δ" in text and "force offsets removed: 9 runs" in text
+    assert "noise floor of δ" in text and f"force offsets removed: {len(traces)} runs" in text
+    assert len(traces) == 4
     errors = pd.read_csv(tmp_path / "out" / "errors.csv")
     fast = errors["peak_velocity [m/s]"] >= 0.15
     assert errors.loc[fast, "delta_rebound [%]"].mean() < 0.5

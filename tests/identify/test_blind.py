@@ -14,8 +14,10 @@ import pytest
 import yaml
 
 from fdident.cli import main
+from fdident.errors import FitError
 from fdident.identify import FitSettings, fit
-from fdident.parameters import load_parameters
+from fdident.identify.select import compare_readings, parse_candidates
+from fdident.parameters import load_parameters, save_parameters
 from fdident.plan import TestPlan
 from fdident.rig import write_measurements
 from fdident.simulate import Simulator
@@ -65,27 +67,39 @@ def test_blind_damper_converges_from_tab1_and_recovers_its_truth(blind, catalogu
 
 
 @pytest.mark.slow
-def test_the_wrong_reading_is_flagged_and_compare_options_picks_the_right_one(
-    blind, catalogue, tmp_path
-):
-    """The data were made with the vented accumulator; fitted with the absolute reading the
-    adequacy verdict must say so, and --compare-options must keep the vented one."""
-    truth, traces = blind
-    wrong = fit(traces, catalogue, FREE, FitSettings(model_options={
-        "accumulator_reference": "absolute"}))  # fmt: skip
-    assert not wrong.adequacy.adequate, wrong.adequacy.verdict()
-    data, start = tmp_path / "data", tmp_path / "tab1.yaml"
-    write_measurements(traces, data, "# Synthetic blind damper (made by fdident synth)\n")
-    start.write_text((CONFIGS / "paper_tab1.yaml").read_text(encoding="utf-8"))
-    out = tmp_path / "out"
-    code = main(["fit", str(data), "--params", str(start), "--free", ",".join(FREE),
+def test_the_wrong_reading_is_flagged_and_loses_the_comparison(blind, catalogue):
+    """The data were made with the vented accumulator: fitted with the absolute reading the
+    adequacy verdict must say so, and the comparison must keep the vented one, by a wide
+    margin (ΔBIC > 10 is very strong evidence, not a coin toss)."""
+    _, traces = blind
+    candidates = parse_candidates(["accumulator_reference=absolute,compression"])
+    selection = compare_readings(fit, traces, catalogue, FREE, FitSettings(), candidates)
+    assert selection.table.iloc[0]["reading"] == "accumulator_reference=compression"
+    assert selection.table.iloc[1]["delta_bic"] > 10
+    wrong, right = selection.results  # in the order of the candidates
+    assert right.adequacy.adequate and not wrong.adequacy.adequate, wrong.adequacy.verdict()
+    assert selection.best is right
+
+
+def test_compare_options_on_the_command_line_records_the_choice(small_traces, fd_truth,
+                                                                 tmp_path):  # fmt: skip
+    data, start, out = tmp_path / "data", tmp_path / "start.yaml", tmp_path / "out"
+    write_measurements(small_traces, data, "# Synthetic (made by fdident synth)\n")
+    save_parameters(fd_truth, start)
+    code = main(["fit", str(data), "--params", str(start), "--free", "A_PVO",
                  "--compare-options", "accumulator_reference=absolute,compression",
                  "--out", str(out), "--quiet", "--no-heatmap"])  # fmt: skip
     assert code == 0
     fitted = yaml.safe_load((out / "fitted.yaml").read_text(encoding="utf-8"))
-    assert fitted["fit"]["model_options"]["accumulator_reference"] == "compression"
     selection = fitted["fit"]["reading_selection"]
-    assert selection["kept"] == "accumulator_reference=compression"
-    assert selection["candidates"][1]["delta_bic"] > 10  # strong evidence, not a coin toss
+    assert selection["kept"] == "accumulator_reference=absolute"  # how small_traces were made
+    assert fitted["fit"]["model_options"]["accumulator_reference"] == "absolute"
+    assert [c["reading"] for c in selection["candidates"]][0] == selection["kept"]
     assert "Model reading chosen from the data" in (out / "fit_report.md").read_text("utf-8")
     assert (out / "compare_options.csv").exists()
+    with pytest.raises(FitError, match="name=value1,value2"):
+        parse_candidates(["accumulator_reference"])
+    assert main(["fit", str(data), "--params", str(start), "--free", "A_PVO",
+                 "--compare-options", "accumulator_reference=vented",
+                 "--out", str(tmp_path / "bad"), "--quiet"]) == 2  # fmt: skip
+    assert not (tmp_path / "bad").exists()
