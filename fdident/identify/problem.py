@@ -205,7 +205,6 @@ class ShootingProblem:
             force, ca.jacobian(force, x), ca.jacobian(force, p)[:, free_index]
         ])  # fmt: skip
         self._force_sens_function = force_sens
-        self._force_sens = force_sens.map("forces", "serial", self.n_residuals, [1], [])
         self._force_maps: dict[int, ca.Function] = {}
         self._force_sens_maps: dict[int, ca.Function] = {}
 
@@ -226,7 +225,7 @@ class ShootingProblem:
             return np.concatenate([continuity.ravel(order="F"), residual]), None, newton.max()
         slope = self.scaling.derivative(theta)
         end_sens = sens[:, self._pair_ends, :].transpose(1, 0, 2)  # (P, n_x, dir)
-        force, dfdx, dfdp = (np.asarray(a) for a in self._force_sens(states, p))
+        force, dfdx, dfdp = (np.asarray(a) for a in self._force_sensitivity(states, p))
         force = force.ravel()
         dfdx = dfdx.reshape(self.n_residuals, n_x)  # rows of the mapped (1 x n_x) blocks
         dfdp = dfdp.reshape(self.n_residuals, n_f)
