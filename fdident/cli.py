@@ -20,7 +20,9 @@ from fdident.errors import FdidentError
 from fdident.outputs import Interrupted, interruptible
 
 #: Command modules, in the order ``fdident --help`` lists them.
-COMMANDS = ("simulate", "synth", "fit", "fit_peaks", "heatmap", "qcm", "export_fmu")
+COMMANDS = (
+    "simulate", "synth", "fit", "fit_peaks", "heatmap", "qcm", "export_fmu", "design", "profile",
+)  # fmt: skip
 
 
 def _available_commands():
