@@ -63,3 +63,19 @@ def free_names(text: str) -> list[str]:
     from fdident.identify.solve import check_free
 
     return check_free([name.strip() for name in text.split(",") if name.strip()])
+
+
+def add_parallel_arguments(parser: argparse.ArgumentParser, what: str = "cases",
+                           workers: int = 2) -> None:  # fmt: skip
+    """The ``--workers`` and ``--scheduler`` flags (see :mod:`fdident.parallel`); check the
+    scheduler text with :func:`fdident.parallel.parse_scheduler`."""
+    parser.add_argument(
+        "--workers", type=int, default=workers,
+        help=f"local worker processes for independent {what} (1 = serially in this process; "
+        f"with --scheduler local, the LocalCluster's workers; default {workers})",
+    )  # fmt: skip
+    parser.add_argument(
+        "--scheduler", metavar="local|tcp://HOST:PORT",
+        help=f"run the {what} on Dask: 'local' starts a LocalCluster of --workers processes "
+        "(one thread each) for this command; tcp://HOST:PORT uses that running cluster",
+    )  # fmt: skip

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from fdident.commands.common import (
     add_option_argument,
+    add_parallel_arguments,
     free_names,
     measured_run_simulator,
     stroke_amplitude,
@@ -14,6 +15,7 @@ from fdident.commands.common import (
 from fdident.errors import FitError
 from fdident.model.damper import ModelOptions
 from fdident.outputs import check_interrupted, progress_printer, staged_output
+from fdident.parallel import parse_scheduler
 
 
 def add_parser(subparsers) -> None:
@@ -27,10 +29,18 @@ def add_parser(subparsers) -> None:
             "shooting). Writes fitted.yaml (a valid --params file, with standard errors, "
             "95 % CIs, correlations and the adequacy verdict), fit_report.md, the fitted "
             "traces, the solver's log (fit.log) and the relative-error heatmap report. A fit "
-            "that does not converge exits with code 1 and writes no fitted.yaml unless --force."
+            "that does not converge exits with code 1 and writes no fitted.yaml unless --force. "
+            "Several data folders make a batch: each is fitted on its own (an independent task, "
+            "see --workers and --scheduler) into OUT/<folder name>/, and OUT/batch.csv and "
+            "OUT/batch_report.md compare the dampers: per parameter the value and CI of each, "
+            "the batch mean and spread, and the dampers that lie outside what their CIs and "
+            "the others' spread explain."
         ),
     )
-    parser.add_argument("measurements", type=Path, metavar="MEASUREMENTS_DIR")
+    parser.add_argument(
+        "measurements", type=Path, nargs="+", metavar="MEASUREMENTS_DIR",
+        help="canonical rig data folder; several folders: a batch fit, one output folder each",
+    )  # fmt: skip
     parser.add_argument("--params", required=True, type=Path, help="start parameter YAML")
     parser.add_argument(
         "--free", required=True, help="comma-separated free parameters, e.g. g_PVR,A_CO"
@@ -58,18 +68,29 @@ def add_parser(subparsers) -> None:
         "repeatable: all combinations), rank them by BIC against the noise estimated from the "
         "data and keep the best; compare_options.csv lists them",
     )  # fmt: skip
+    add_parallel_arguments(parser, "fits (multi-start starts, the data sets of a batch)", 1)
     parser.add_argument("--quiet", action="store_true", help="no per-iteration progress")
     parser.set_defaults(run=run)
 
 
+def _fit_checked(*fit_args, **fit_kwargs):
+    """:func:`fdident.identify.solve.fit`, then stop if a signal arrived during it: a solver
+    may stop on a signal and return a failed result; do not go on from it. Module level, so
+    that it pickles into worker processes (where no signal is recorded)."""
+    from fdident.identify.solve import fit
+
+    result = fit(*fit_args, **fit_kwargs)
+    check_interrupted()
+    return result
+
+
 def run(args) -> int:
-    from fdident.analysis.report import heatmap_report
-    from fdident.identify.multistart import latin_hypercube_starts, multistart
-    from fdident.identify.select import compare_readings, parse_candidates
-    from fdident.identify.solve import FitSettings, fit
+    from fdident.identify.batch import FitRequest, batch_names
+    from fdident.identify.multistart import latin_hypercube_starts
+    from fdident.identify.select import parse_candidates
+    from fdident.identify.solve import FitSettings
     from fdident.parameters import load_parameters
     from fdident.rig import read_measurements
-    from fdident.simulate import Simulator
 
     start = load_parameters(args.params)
     free = free_names(args.free)
@@ -82,67 +103,41 @@ def run(args) -> int:
         raise FitError(f"--multistart must be >= 0, got {args.multistart}")
     if args.multistart:  # refuse a bad spread before any fitting
         latin_hypercube_starts(start, free, 1, args.seed, args.spread, settings.scaling)
+    if args.workers < 1:
+        raise FitError(f"--workers must be >= 1, got {args.workers}")
+    scheduler = parse_scheduler(args.scheduler)
     candidates = parse_candidates(args.compare_options) if args.compare_options else None
-    traces = read_measurements(args.measurements, stroke=stroke_amplitude(start))
+    names = batch_names(args.measurements)
     say = progress_printer(args.quiet)
-    for warning in traces.warnings:
-        say(f"warning: {warning}")
-    say(f"fitting {len(free)} parameters to {len(traces)} runs ({', '.join(free)})")
+    requests = []
+    for name, folder in zip(names, args.measurements, strict=True):  # every folder read first
+        traces = read_measurements(folder, stroke=stroke_amplitude(start))
+        for warning in traces.warnings:
+            say(f"warning: {name + ': ' if len(names) > 1 else ''}{warning}")
+        requests.append(FitRequest(name, traces, start, free, settings, candidates,
+                                   args.multistart, args.seed, args.spread))  # fmt: skip
+    if len(requests) > 1:
+        return _run_batch(args, requests, scheduler, say)
+    return _run_single(args, requests[0], scheduler, say)
+
+
+def _run_single(args, request, scheduler, say) -> int:
+    from fdident.identify.batch import fit_request
+
+    traces = request.traces
+    say(f"fitting {len(request.free)} parameters to {len(traces)} runs "
+        f"({', '.join(request.free)})")  # fmt: skip
     say(f"{'iter':>5} {'cost':>12} {'constr. viol.':>14} {'step':>10}")
 
     def progress(iteration, cost, violation, step):
         say(f"{iteration:5d} {cost:12.6g} {violation:14.3g} {step:10.3g}")
 
-    def fit_unless_interrupted(*fit_args, **fit_kwargs):
-        # A solver may stop on a signal and return a failed result; do not go on from it.
-        result = fit(*fit_args, **fit_kwargs)
-        check_interrupted()
-        return result
-
     with staged_output(args.out) as staging:
-        if candidates:
-            selection = compare_readings(fit_unless_interrupted, traces, start, free, settings,
-                                         candidates, message=say, progress=progress,
-                                         log_file=staging / "fit.log")  # fmt: skip
-            selection.table.to_csv(staging / "compare_options.csv", index=False,
-                                   float_format="%.8g")  # fmt: skip
-            result = selection.best
-            settings = result.settings
-            result.provenance["reading_selection"] = {
-                "kept": str(selection.table.iloc[0]["reading"]), "margin": selection.margin(),
-                "candidates": [
-                    {k: (v.item() if hasattr(v, "item") else v) for k, v in row.items()}
-                    for row in selection.table.to_dict(orient="records")
-                ],
-            }  # fmt: skip
-            say(f"kept {selection.table.iloc[0]['reading']} ({selection.margin()})")
-        else:
-            result = fit_unless_interrupted(traces, start, free, settings, progress=progress,
-                                            log_file=staging / "fit.log", message=say)  # fmt: skip
-        report = result.report() + (selection.report() if candidates else "")
-        if args.multistart:
-            starts = multistart(fit_unless_interrupted, traces, start, free, args.multistart,
-                                args.seed, args.spread, settings, first=result,
-                                message=say)  # fmt: skip
-            starts.table().to_csv(staging / "multistart.csv", index=False, float_format="%.8g")
-            result = starts.best
-            report = result.report() + "\n" + starts.report()
-            say(f"multi-start: {len(starts.converged)} of {len(starts.results)} converged; "
-                f"best cost {result.final_cost:.6g}")  # fmt: skip
-        (staging / "fit_report.md").write_text(report, encoding="utf-8")
-        fitted_dir = staging / "fitted_traces"
-        fitted_dir.mkdir()
-        for name, frame in result.fitted_traces.items():
-            frame.to_csv(fitted_dir / f"{name}.csv", index=False, float_format="%.8g")
-        if result.success or args.force:
-            result.write_yaml(staging / "fitted.yaml", traces.data_hash(), force=args.force)
-            if not args.no_heatmap:
-                simulator = Simulator(settings.model_options)
-                simulate_run = measured_run_simulator(
-                    simulator, result.parameters, settings.input_cutoff
-                )
-                heatmap_report(traces, result.parameters, staging / "heatmap", simulate_run,
-                               offsets=result.offsets)  # fmt: skip
+        outcome = fit_request(request, _fit_checked, progress=progress,
+                              log_file=staging / "fit.log", message=say, workers=args.workers,
+                              scheduler=scheduler)  # fmt: skip
+        _write_fit_folder(outcome, traces, staging, args)
+    result = outcome.result
     for warning in result.warnings:
         say(f"warning: {warning}")
     if not result.success:
@@ -159,3 +154,82 @@ def run(args) -> int:
         f" cost {result.initial_cost:.4g} -> {result.final_cost:.4g}; outputs in {args.out}"
     )
     return 0
+
+
+def _run_batch(args, requests, scheduler, say) -> int:
+    from functools import partial
+
+    from fdident.identify.batch import compare_batch, fit_in_worker
+    from fdident.parallel import run_tasks
+
+    where = f"on {scheduler}" if scheduler else f"{args.workers} at a time"
+    say(f"fitting {len(requests[0].free)} parameters to each of {len(requests)} data sets, "
+        f"{where} ({', '.join(requests[0].free)})")  # fmt: skip
+
+    def progress(done, total, index, outcome):
+        r = outcome.result
+        state = "converged" if r.success else f"NOT converged ({r.status})"
+        say(f"[{done}/{total}] {outcome.name}: {state}, {r.iterations} iterations, "
+            f"cost {r.final_cost:.6g}, {r.wall_time:.1f} s")  # fmt: skip
+        check_interrupted()
+
+    task = partial(fit_in_worker, fit_function=_fit_checked)
+    outcomes = run_tasks(task, requests, workers=args.workers, scheduler=scheduler,
+                         progress=progress)  # fmt: skip
+    comparison = compare_batch({outcome.name: outcome.result for outcome in outcomes})
+    with staged_output(args.out) as staging:
+        for outcome, request in zip(outcomes, requests, strict=True):
+            folder = staging / outcome.name
+            folder.mkdir()
+            (folder / "fit.log").write_text(outcome.log, encoding="utf-8")
+            _write_fit_folder(outcome, request.traces, folder, args)
+        comparison.table.to_csv(staging / "batch.csv", index=False, float_format="%.8g")
+        (staging / "batch_report.md").write_text(comparison.report(), encoding="utf-8")
+    for outcome in outcomes:
+        for warning in outcome.result.warnings:
+            say(f"warning: {outcome.name}: {warning}")
+    for name, parameters in comparison.flagged.items():
+        say(f"{name} lies outside the batch spread in {', '.join(parameters)}")
+    if comparison.not_converged:
+        print(
+            f"fdident fit: {len(comparison.not_converged)} of {len(outcomes)} fits did not "
+            f"converge ({', '.join(comparison.not_converged)}); "
+            + (
+                "their fitted.yaml written with converged: false"
+                if args.force
+                else "no fitted.yaml for them"
+            )  # fmt: skip
+            + f"; see {args.out / 'batch_report.md'}",
+            file=sys.stderr,
+        )
+        return 1
+    say(f"{len(outcomes)} fits converged; outputs in {args.out}")
+    return 0
+
+
+def _write_fit_folder(outcome, traces, folder, args) -> None:
+    """One data set's outputs, as a single fit writes them: fit_report.md, fitted traces,
+    the reading and multi-start tables if any, fitted.yaml and the heatmap report if it
+    converged (or --force)."""
+    from fdident.analysis.report import heatmap_report
+    from fdident.simulate import Simulator
+
+    result = outcome.result
+    if outcome.readings is not None:
+        outcome.readings.to_csv(folder / "compare_options.csv", index=False, float_format="%.8g")
+    if outcome.multistart is not None:
+        outcome.multistart.to_csv(folder / "multistart.csv", index=False, float_format="%.8g")
+    (folder / "fit_report.md").write_text(outcome.report, encoding="utf-8")
+    fitted_dir = folder / "fitted_traces"
+    fitted_dir.mkdir()
+    for name, frame in result.fitted_traces.items():
+        frame.to_csv(fitted_dir / f"{name}.csv", index=False, float_format="%.8g")
+    if result.success or args.force:
+        result.write_yaml(folder / "fitted.yaml", traces.data_hash(), force=args.force)
+        if not args.no_heatmap:
+            settings = result.settings
+            simulate_run = measured_run_simulator(
+                Simulator(settings.model_options), result.parameters, settings.input_cutoff
+            )
+            heatmap_report(traces, result.parameters, folder / "heatmap", simulate_run,
+                           offsets=result.offsets)  # fmt: skip

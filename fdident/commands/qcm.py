@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from fdident.commands.common import add_parallel_arguments
 from fdident.errors import ConfigError
 from fdident.outputs import progress_printer, staged_output
+from fdident.parallel import parse_scheduler
 from fdident.parameters import load_parameters
 
 #: Default study settings and quarter car, relative to the repository root.
@@ -39,8 +41,7 @@ def add_parser(subparsers) -> None:
         default=_CONFIGS / "qcm_study.yaml",
         help="study settings YAML (defaults for everything the flags do not set)",
     )
-    parser.add_argument("--workers", type=int, default=2, help="local worker processes")
-    parser.add_argument("--scheduler", help="Dask scheduler address (runs on that cluster)")
+    add_parallel_arguments(parser, "road cases")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
     parser.set_defaults(run=run)
@@ -64,6 +65,7 @@ def study_inputs(args: argparse.Namespace):
         )
     if args.workers < 1:
         raise ConfigError(f"workers must be >= 1, got {args.workers}", location="--workers")
+    args.scheduler = parse_scheduler(args.scheduler)
     settings = settings_with(
         settings,
         roads=None if args.roads is None else parse_roads(args.roads),

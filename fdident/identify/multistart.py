@@ -4,12 +4,14 @@ The starts fill a box around the given start in the scaled variables θ, cut to 
 declared bounds: log-scaled parameters within a factor ``spread`` of their start value,
 affine ones within ±(spread − 1)·|start|. A single well-determined optimum shows as optima
 that agree within their confidence intervals; distinct costs point to local minima.
+The starts are independent tasks (:func:`fdident.parallel.run_tasks`).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import pandas as pd
@@ -108,17 +110,63 @@ class MultiStart:
         return "\n".join(lines) + "\n"
 
 
-def multistart(fit_function, traces, start: ParameterSet, free: list[str], n: int,
-               seed: int = 0, spread: float = 2.0, settings=None, first: FitResult | None = None,
-               message=None, **fit_options) -> MultiStart:  # fmt: skip
+def multistart(
+    fit_function,
+    traces,
+    start: ParameterSet,
+    free: list[str],
+    n: int,
+    seed: int = 0,
+    spread: float = 2.0,
+    settings=None,
+    first: FitResult | None = None,
+    message=None,
+    workers: int = 1,
+    scheduler=None,
+    **fit_options,
+) -> MultiStart:
     """Fit from ``n`` Latin-hypercube starts (plus ``first``, a fit already made from
-    ``start``). ``fit_function`` is :func:`fdident.identify.solve.fit`."""
+    ``start``).
+
+    Parameters
+    ----------
+    fit_function
+        :func:`fdident.identify.solve.fit`, or a function with its signature.
+    traces, start, free, settings
+        As for the fit; ``start`` is the centre of the start box.
+    n, seed, spread
+        Number of starts, seed of the Latin hypercube and the box factor
+        (:func:`latin_hypercube_starts`).
+    first
+        A fit already made from ``start``: listed first, as ``given``.
+    message
+        Called with a line of text as each start finishes.
+    workers, scheduler
+        Where the starts run (:func:`fdident.parallel.run_tasks`): each start is an
+        independent task, so the results are the same serially, on a process pool or on a
+        Dask cluster. Anything but ``workers=1`` without a scheduler needs a picklable
+        ``fit_function`` (a module-level function) and ``fit_options``.
+    **fit_options
+        Passed to every ``fit_function`` call.
+    """
+    from fdident.parallel import run_tasks
+
     scaling = getattr(settings, "scaling", "log")
     starts = latin_hypercube_starts(start, free, n, seed, spread, scaling)
     results, labels = ([first], ["given"]) if first is not None else ([], [])
-    for index, candidate in enumerate(starts):
+
+    def report(done, total, index, result):
         if message is not None:
-            message(f"multi-start {index + 1}/{n}")
-        results.append(fit_function(traces, candidate, free, settings, **fit_options))
-        labels.append(f"lhs{index + 1}")
+            state = "converged" if result.success else f"not converged ({result.status})"
+            message(f"multi-start {done}/{total}: lhs{index + 1} {state}, "
+                    f"cost {result.final_cost:.6g}")  # fmt: skip
+
+    task = partial(_fit_from, fit_function, traces, free, settings, fit_options)
+    results += run_tasks(task, starts, workers=workers, scheduler=scheduler, progress=report)
+    labels += [f"lhs{index + 1}" for index in range(n)]
     return MultiStart(results, labels)
+
+
+def _fit_from(fit_function, traces, free, settings, fit_options, start) -> FitResult:
+    """One multi-start task: the fit from ``start`` (module level, so that it pickles)."""
+    return fit_function(traces, start, free, settings, **fit_options)
