@@ -66,6 +66,28 @@ def test_cli_multistart_writes_the_table_and_report_section(small_traces, fd_tru
     assert list(table["start"]) == ["given", "lhs1", "lhs2"]
     assert "## Multi-start" in (out / "fit_report.md").read_text(encoding="utf-8")
     assert (out / "fitted.yaml").exists()
+    # The starts on two worker processes: the same table.
+    pooled = tmp_path / "pooled"
+    assert main([*args[:7], str(pooled), *args[8:], "--workers", "2"]) == 0
+    pd.testing.assert_frame_equal(pd.read_csv(pooled / "multistart.csv"), table)
     bad = tmp_path / "bad"
     assert main([*args[:-6], "--out", str(bad), "--multistart", "2", "--spread", "0.5"]) == 2
     assert not bad.exists()
+
+
+def test_starts_on_a_local_dask_cluster_give_the_serial_results_exactly(small_traces, fd_truth):
+    settings, free = FitSettings(), ["A_PVO", "g_PVR"]
+    places = {"serial": {"workers": 1}, "dask": {"workers": 2, "scheduler": "local"}}
+    runs = {}
+    for where, options in places.items():
+        runs[where] = multistart(fit, small_traces, fd_truth, free, 3, seed=2, spread=1.5,
+                                 settings=settings, **options)  # fmt: skip
+    serial, dask = runs["serial"].results, runs["dask"].results
+    assert len(serial) == len(dask) == 3 and all(r.success for r in serial)
+    assert len({r.start["A_PVO"] for r in serial}) == 3  # three distinct starts
+    for a, b in zip(serial, dask, strict=True):
+        assert a.start == b.start and a.parameters == b.parameters
+        assert (a.final_cost, a.iterations, a.status) == (b.final_cost, b.iterations, b.status)
+        assert a.std_error == b.std_error and a.ci95 == b.ci95 and a.offsets == b.offsets
+        assert np.array_equal(a.correlation, b.correlation)
+    pd.testing.assert_frame_equal(runs["serial"].table(), runs["dask"].table())
