@@ -38,6 +38,12 @@ start is the catalogue, not the truth. Two free sets:
 ``--budget`` [s] stops starting new fits once that much wall time has passed; fits not run
 are listed as such.
 
+Each fit is an independent task (``fdident.parallel.run_tasks``): ``--workers N`` runs N at
+a time on local processes (default 1: one after the other, as the wall times below were
+measured), ``--scheduler local`` on a Dask LocalCluster of N processes, ``--scheduler
+tcp://host:port`` on that cluster. The fitted numbers do not depend on where a fit runs;
+its wall time does (fits sharing cores take longer each).
+
 Per fit: converged (``result.success``), ``result.status``, ``result.iterations``, wall time
 of the ``fit`` call [s], the Eq. 24 relative error δ = |F_true − F_fit| / F_true · 100 % of
 the rebound and the compression peak force (mean and max over the plan's runs within stroke
@@ -71,6 +77,7 @@ from pathlib import Path
 import numpy as np
 
 from fdident.identify import FitSettings, fit
+from fdident.parallel import parse_scheduler, run_tasks
 from fdident.parameters import ParameterSet, load_parameters
 from fdident.plan import load_plan
 from fdident.simulate import Simulator
@@ -161,6 +168,22 @@ def se_errors(result, truth: ParameterSet, free: list[str]) -> tuple[float, list
     if beyond and all(b.endswith("(SE n/a)") for b in beyond) and len(beyond) == len(free):
         beyond = ["no SE (singular covariance)"]
     return worst, beyond
+
+
+_SIMULATORS: dict[str, Simulator] = {}  # per worker process: CasADi functions do not pickle
+
+
+def fit_task(task: dict) -> dict | None:
+    """One blind fit as a task of ``run_tasks``: picklable in and out; None when the time
+    budget had run out before it started."""
+    if time.time() > task["deadline"]:
+        return None
+    d = dict(task["damper"])
+    reading = d["reading"]
+    if reading not in _SIMULATORS:
+        _SIMULATORS[reading] = Simulator({"accumulator_reference": reading})
+    d["sim"] = _SIMULATORS[reading]
+    return run_one(d, task["free"], task["runs"], task["start"])
 
 
 def run_one(d: dict, free_key: str, traces_runs, start: ParameterSet) -> dict:
@@ -319,10 +342,13 @@ def main() -> None:
     ap.add_argument("--free", choices=["14", "12", "both"], default="both")
     ap.add_argument("--budget", type=float, default=math.inf,
                     help="start no new fit after this many seconds")  # fmt: skip
+    ap.add_argument("--workers", type=int, default=1, help="fits at a time (default 1)")
+    ap.add_argument("--scheduler", help="local (Dask LocalCluster) or tcp://host:port")
     ap.add_argument("--md", default="blind.md")
     ap.add_argument("--csv", default="blind.csv")
     args = ap.parse_args()
     args.free_keys = ["14", "12"] if args.free == "both" else [args.free]
+    scheduler = parse_scheduler(args.scheduler)
     started = time.perf_counter()
 
     base = load_parameters(TAB1)
@@ -352,24 +378,33 @@ def main() -> None:
         f"{f', spread subset of {args.runs}' if args.runs else ''}), 2 cycles at 1 kHz, "
         "1 % force noise, 0.01 mm displacement noise, offsets up to ±5 N; start Tab. 1"
     )
-    rows: list[dict] = []
-    for key in args.free_keys:
-        for d, chosen in zip(family, data, strict=True):
-            elapsed = time.perf_counter() - started
-            if elapsed > args.budget:
-                print(f"budget: skipping damper {d['index']} FREE{key} ({elapsed:.0f} s)")
-                continue
-            row = run_one(d, key, chosen, base)
-            rows.append(row)
-            print(f"damper {d['index']} FREE{key}: success {row['success']} ({row['status']}), "
-                  f"{row['iterations']} it, {row['wall']:.0f} s, δ reb "
-                  f"{fmt(row.get('d_reb_mean'))}/{fmt(row.get('d_reb_max'))} %, comp "
-                  f"{fmt(row.get('d_comp_mean'))}/{fmt(row.get('d_comp_max'))} %, "
-                  f"max |Δ|/SE {fmt(row.get('max_se'), '.3g')}, beyond 3 SE "
-                  f"{', '.join(row.get('beyond3', [])) or '-'}, "
-                  f"{row.get('n_warnings', 0)} warnings [{time.perf_counter() - started:.0f} s]",
-                  flush=True)  # fmt: skip
-            write_outputs(rows, family, args, header, started)
+    deadline = time.time() + (args.budget - (time.perf_counter() - started))
+    tasks = [
+        {"damper": {k: v for k, v in d.items() if k != "sim"}, "free": key, "runs": chosen,
+         "start": base, "deadline": deadline}
+        for key in args.free_keys for d, chosen in zip(family, data, strict=True)
+    ]  # fmt: skip
+    finished: dict[int, dict] = {}
+
+    def report(done, total, index, row):
+        task = tasks[index]
+        if row is None:
+            print(f"budget: skipped damper {task['damper']['index']} FREE{task['free']}")
+            return
+        finished[index] = row
+        print(f"[{done}/{total}] damper {row['damper']} FREE{row['free']}: success "
+              f"{row['success']} ({row['status']}), {row['iterations']} it, {row['wall']:.0f} s, "
+              f"δ reb {fmt(row.get('d_reb_mean'))}/{fmt(row.get('d_reb_max'))} %, comp "
+              f"{fmt(row.get('d_comp_mean'))}/{fmt(row.get('d_comp_max'))} %, "
+              f"max |Δ|/SE {fmt(row.get('max_se'), '.3g')}, beyond 3 SE "
+              f"{', '.join(row.get('beyond3', [])) or '-'}, "
+              f"{row.get('n_warnings', 0)} warnings [{time.perf_counter() - started:.0f} s]",
+              flush=True)  # fmt: skip
+        write_outputs([finished[i] for i in sorted(finished)], family, args, header, started)
+
+    results = run_tasks(fit_task, tasks, workers=args.workers, scheduler=scheduler,
+                        progress=report)  # fmt: skip
+    rows = [row for row in results if row is not None]
     text = write_outputs(rows, family, args, header, started)
     print()
     print(text)
