@@ -71,8 +71,8 @@ def add_parallel_arguments(parser: argparse.ArgumentParser, what: str = "cases",
     scheduler text with :func:`fdident.parallel.parse_scheduler`."""
     parser.add_argument(
         "--workers", type=int, default=workers,
-        help=f"local worker processes for independent {what} (1 = serially in this process; "
-        f"with --scheduler local, the LocalCluster's workers; default {workers})",
+        help=f"local worker processes for the independent {what}; 1 = serially in this "
+        f"process; with --scheduler local, the LocalCluster's workers (default {workers})",
     )  # fmt: skip
     parser.add_argument(
         "--scheduler", metavar="local|tcp://HOST:PORT",

@@ -68,7 +68,7 @@ def add_parser(subparsers) -> None:
         "repeatable: all combinations), rank them by BIC against the noise estimated from the "
         "data and keep the best; compare_options.csv lists them",
     )  # fmt: skip
-    add_parallel_arguments(parser, "fits (multi-start starts, the data sets of a batch)", 1)
+    add_parallel_arguments(parser, "fits (multi-start starts, data sets of a batch)", 1)
     parser.add_argument("--quiet", action="store_true", help="no per-iteration progress")
     parser.set_defaults(run=run)
 
