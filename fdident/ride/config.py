@@ -19,6 +19,7 @@ from fdident.parameters import read_yaml_mapping
 from fdident.units import to_si
 
 TYRE_LAWS = ("linear", "unilateral")
+SOLVER_METHODS = ("radau", "cvodes")
 
 
 def _check_positive(settings, section: str) -> None:
@@ -93,7 +94,7 @@ class EndStops:
 
 @dataclass(frozen=True)
 class SolverSettings:
-    """CVODES settings of the quarter-car integrator.
+    """Settings of the quarter-car integrator.
 
     Attributes
     ----------
@@ -103,11 +104,23 @@ class SolverSettings:
         CVODES ``abstol``, in state units (m, m/s, MPa, cm³) [-].
     max_steps
         Cap on internal steps per output interval (``max_num_steps``).
+    method
+        ``"radau"`` (default): the compiled Radau IIA integrator with error control,
+        :mod:`fdident.ride.radau_car`; ``"cvodes"``: CVODES with the tolerances above.
+    radau_tolerance
+        Relative error allowed per Radau element [-]; the absolute one is 1 % of it in
+        state units (m, m/s, MPa, cm³), the ratio of the CVODES tolerances. The default
+        matches CVODES at 1e-6/1e-8 on the ride metrics (``benchmarks/bench_qcm.py``).
+    max_step
+        Longest Radau element [s].
     """
 
     relative_tolerance: float = 1e-6
     absolute_tolerance: float = 1e-8
     max_steps: int = 20000
+    method: str = "radau"
+    radau_tolerance: float = 3e-5
+    max_step: float = 1e-3
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` for non-positive tolerances or step caps."""
@@ -115,6 +128,14 @@ class SolverSettings:
             raise ConfigError("solver tolerances must be positive")
         if not (int(self.max_steps) == self.max_steps and self.max_steps > 0):
             raise ConfigError(f"solver.max_steps must be a positive integer, got {self.max_steps}")
+        if self.method not in SOLVER_METHODS:
+            raise ConfigError(f"solver.method must be one of {SOLVER_METHODS}, got {self.method!r}")
+        if not (np.isfinite(self.max_step) and self.max_step > 0):
+            raise ConfigError(f"solver.max_step must be positive, got {self.max_step} s")
+        if not (np.isfinite(self.radau_tolerance) and 0 < self.radau_tolerance < 1):
+            raise ConfigError(
+                f"solver.radau_tolerance must be in (0, 1), got {self.radau_tolerance}"
+            )
 
 
 @dataclass(frozen=True)
@@ -145,7 +166,14 @@ _VEHICLE_KEYS = {
     "gravity": "m/s^2",
 }
 _STOP_KEYS = {"clearance": "m", "stiffness": "N/m", "smoothing": "m", "hardening": "-"}
-_SOLVER_KEYS = {"relative_tolerance", "absolute_tolerance", "max_steps"}
+_SOLVER_KEYS = {
+    "relative_tolerance",
+    "absolute_tolerance",
+    "max_steps",
+    "method",
+    "radau_tolerance",
+    "max_step",
+}
 _TOP_KEYS = {"description", "source", "quarter_car", "end_stops", "tyre", "solver"}
 
 

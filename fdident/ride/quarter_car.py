@@ -48,6 +48,7 @@ C¹ in time (a piecewise-linear road made CVODES take ~3× more steps).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -223,6 +224,7 @@ class QuarterCar:
         self.n_states = len(STATE_NAMES) + int(damper.n_states)
         self._integrators: dict[tuple[int, float], ca.Function] = {}
         self._output_maps: dict[int, ca.Function] = {}
+        self._stepper = None
         self._build()
 
     def _build(self) -> None:
@@ -247,6 +249,57 @@ class QuarterCar:
         self._outputs = ca.Function(
             "quarter_car_outputs", [x, road_sample, car, damper_p], [ca.vertcat(*outputs)]
         )
+        self._balances = ca.Function(
+            "quarter_car_balances",
+            [x, road_sample, car, damper_p],
+            list(self._conservation_form(x, road_sample, car, damper_p)),
+        )
+
+    def _conservation_form(self, x, elevation, car, damper_p):
+        derivative, _ = self._equations(x, elevation, car, damper_p)
+        damper_state = x[4:]
+        storage, flux = getattr(self.damper, "storage", None), getattr(self.damper, "flux", None)
+        if storage is None or flux is None:  # a damper given only as ẋ = rhs: Q = x
+            return x, derivative
+        extension, extension_velocity = x[0] - x[1], x[2] - x[3]
+        stored = storage(damper_state, extension, damper_p)
+        # d/dt Q_d(s, z1 − z2) = flux at fixed travel + ∂Q_d/∂(z1, z2)·(ż1, ż2): the
+        # chamber walls move with the piston.
+        moving_walls = ca.mtimes(ca.jacobian(stored, x)[:, :2], x[2:4])
+        damper_flux = flux(damper_state, extension, extension_velocity, damper_p) + moving_walls
+        return ca.vertcat(x[:4], stored), ca.vertcat(derivative[:4], damper_flux)
+
+    def balances(self, state, elevation, car, damper_p):
+        """The car's balances in conservation form, d Q(state)/dt = F(state, elevation).
+
+        The mechanical states store themselves (Q = z1, z2, ż1, ż2); the damper's states
+        store :meth:`fdident.model.damper.DamperModel.storage` at the current travel
+        (chamber oil volumes [m³]), so ẋ = (∂Q/∂x)⁻¹·F is the ODE that CVODES integrates.
+        A damper without ``storage`` and ``flux`` stores its states themselves.
+
+        Parameters
+        ----------
+        state
+            Car state (SX or numbers, :attr:`n_states`).
+        elevation
+            Road elevation x0 [m].
+        car, damper_p
+            Values of :attr:`CAR_PARAMETERS` and the damper's parameter vector.
+
+        Returns
+        -------
+        (Q, F), each of length :attr:`n_states`.
+        """
+        return tuple(self._balances(state, elevation, car, damper_p))
+
+    def output_function(self, state, elevation, car, damper_p):
+        """Body and wheel accelerations, damper, stop and tyre forces, linear tyre force."""
+        return self._outputs(state, elevation, car, damper_p)
+
+    @property
+    def n_damper_parameters(self) -> int:
+        """Length of the damper's parameter vector."""
+        return len(NAMES)
 
     def _equations(self, x, elevation, car, damper_p):
         (mb, mw, ks, kt, static_load, k_stop, bump_limit, rebound_limit, w_stop, clearance,
@@ -365,6 +418,10 @@ class QuarterCar:
         initial = np.concatenate(
             [[y[0], y[0], 0.0, 0.0], np.asarray(self.damper.initial_state(params), float)]
         )
+        stepper = self.stepper() if self.config.solver.method == "radau" else None
+        if stepper is not None:
+            states, outputs = stepper.run(initial, hermite[1:], y, p, step, self.config.solver)
+            return self._result(t, y, states, car, params, outputs)
         integrator = self.integrator(t.size - 1, step)
         try:
             solution = integrator(x0=initial, p=p, u=hermite)
@@ -377,11 +434,26 @@ class QuarterCar:
         states = np.hstack([initial[:, None], np.asarray(solution["xf"])])
         return self._result(t, y, states, car, params)
 
-    def _result(self, t, y, states, car, params) -> QuarterCarResult:
+    def stepper(self):
+        """The compiled Radau integrator of this car (built once), or None without a C
+        compiler (a warning says so once; CVODES then integrates)."""
+        if self._stepper is None:
+            from fdident.errors import FitError
+            from fdident.ride.radau_car import RadauCar
+
+            try:
+                self._stepper = RadauCar(self)
+            except FitError as exc:
+                warnings.warn(f"{exc}; the quarter car falls back to CVODES", stacklevel=2)
+                self._stepper = False
+        return self._stepper or None
+
+    def _result(self, t, y, states, car, params, outputs=None) -> QuarterCarResult:
         n = t.size
-        if n not in self._output_maps:
-            self._output_maps[n] = self._outputs.map(n)
-        outputs = np.asarray(self._output_maps[n](states, y[None, :], car, params.vector()))
+        if outputs is None:
+            if n not in self._output_maps:
+                self._output_maps[n] = self._outputs.map(n)
+            outputs = np.asarray(self._output_maps[n](states, y[None, :], car, params.vector()))
         body_acc, wheel_acc, damper_force, stop_force, tyre, linear_tyre = outputs
         car_values = dict(zip(self.CAR_PARAMETERS, car, strict=True))
         return QuarterCarResult(

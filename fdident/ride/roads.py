@@ -211,15 +211,32 @@ def synthesize_profile(
         2.0 * displacement_psd(frequencies, level, reference_frequency, waviness) * step
     )
     phases = np.random.default_rng(seed).uniform(0.0, 2.0 * np.pi, frequencies.size)
-    distance = spacing * np.arange(int(round(length / spacing)) + 1)
-    elevation = np.zeros_like(distance)
-    chunk = 2048  # keeps the cosine matrix below ~20 MB
-    for start in range(0, distance.size, chunk):
-        x = distance[start : start + chunk, None]
-        elevation[start : start + chunk] = (
-            np.cos(2.0 * np.pi * frequencies[None, :] * x + phases[None, :]) @ amplitudes
-        )
+    intervals = int(round(length / spacing))
+    distance = spacing * np.arange(intervals + 1)
+    if abs(step * spacing * intervals - 1.0) < 1e-9 and count <= intervals:
+        elevation = _cosine_sum_fft(frequencies[0], amplitudes, phases, intervals, distance)
+    else:
+        elevation = np.zeros_like(distance)
+        chunk = 2048  # keeps the cosine matrix below ~20 MB
+        for start in range(0, distance.size, chunk):
+            x = distance[start : start + chunk, None]
+            elevation[start : start + chunk] = (
+                np.cos(2.0 * np.pi * frequencies[None, :] * x + phases[None, :]) @ amplitudes
+            )
     return RoadProfile(distance, elevation, name, level, int(seed), (low, high))
+
+
+def _cosine_sum_fft(first, amplitudes, phases, intervals, distance):
+    """Σ_i a_i cos(2π n_i x_j + φ_i) for n_i = first + i/L and x_j = j·L/N by one FFT.
+
+    With Δn·Δx = 1/N the sum is Re[e^{2πi·first·x_j} Σ_i a_i e^{iφ_i} e^{2πi·ij/N}], an
+    inverse DFT of length N (equal to the direct sum to rounding, ~1e-15 relative).
+    """
+    coefficients = np.zeros(intervals, dtype=complex)
+    coefficients[: amplitudes.size] = amplitudes * np.exp(1j * phases)
+    inner = np.fft.ifft(coefficients) * intervals  # Σ_i c_i e^{2πi ij/N}, j = 0..N-1
+    inner = np.append(inner, inner[0])  # j = N wraps to j = 0
+    return np.real(np.exp(2j * np.pi * first * distance) * inner)
 
 
 def _check_synthesis_arguments(level, length, seed, low, high, spacing, step) -> None:

@@ -343,7 +343,8 @@ def run_study(
     config
         Quarter car (Tab. 2 by default).
     workers
-        Local worker processes (1: serial).
+        Local workers (1: serial): threads of this process with the compiled Radau
+        integrator (``solver.method: radau``, the default), processes with CVODES.
     scheduler
         Dask scheduler address or client (overrides ``workers``).
     progress
@@ -363,14 +364,49 @@ def run_study(
         if progress is not None:
             progress(done, total, cases[index], row)
 
-    rows = run_tasks(
-        partial(run_case, context), cases, workers=workers, scheduler=scheduler, progress=report
-    )
+    if scheduler is None and workers > 1 and _compiled(context.quarter_car):
+        rows = _run_threads(context, cases, int(workers), report)
+    else:
+        rows = run_tasks(
+            partial(run_case, context), cases, workers=workers, scheduler=scheduler,
+            progress=report,
+        )  # fmt: skip
     histories = {row["damper"]: row.pop("history") for row in rows if "history" in row}
     table = paired_table(rows)
     return StudyResult(
         rows, table, summarise(table), histories, settings, clock.perf_counter() - started
     )
+
+
+def _compiled(config: QuarterCarConfig) -> bool:
+    """Whether both cars run the compiled Radau integrator (compiling it if needed)."""
+    if config.solver.method != "radau":
+        return False
+    return all(quarter_car_for(damper, config).stepper() is not None for damper in DAMPER_VARIANTS)
+
+
+def _run_threads(context: StudyContext, cases: list[Case], workers: int, report) -> list:
+    """Run the cases on ``workers`` threads of this process, results in case order.
+
+    The compiled Radau integrator runs without the interpreter lock, so threads share the
+    cores without the start-up of worker processes. The CasADi models and compiled
+    libraries are built first, in this thread.
+    """
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    settings = context.settings
+    for case in cases:
+        _profile(case.road, case.seed, settings.distance, settings.band, settings.road_spacing)
+    rows: list[Any] = [None] * len(cases)
+    # Longest drives first (distance / speed), so that no thread is left with one at the end.
+    order = sorted(range(len(cases)), key=lambda i: -1.0 / cases[i].speed)
+    with ThreadPoolExecutor(workers) as pool:
+        futures = {pool.submit(run_case, context, cases[i]): i for i in order}
+        for done, future in enumerate(as_completed(futures), start=1):
+            index = futures[future]
+            rows[index] = future.result()
+            report(done, len(cases), index, rows[index])
+    return rows
 
 
 def paired_table(rows: list[dict[str, Any]]):

@@ -1,0 +1,185 @@
+"""The quarter car's compiled fixed-step integrator: Radau IIA solved to convergence.
+
+Each output interval [t_k, t_k+1] is split into ``elements`` Radau IIA elements (2 stages,
+c = (1/3, 1), order 3, L-stable: the scheme of the fit's sample map,
+:mod:`fdident.identify.radau`). The car's balances are taken in conservation form,
+d Q(y)/dt = F(y, t) (:meth:`fdident.ride.quarter_car.QuarterCar.balances`), and the stage
+states Y of an element of length h that starts at t_e solve
+
+    G(Y; y_in) = M(y_in)⁻¹·(Q(Y_i) − Q(y_in) − h·Σ_j a_ij·F(Y_j, t_e + c_j h)) = 0,
+    y_out = Y₂,
+
+with M = ∂Q/∂y, so that G is in state units (m, m/s, MPa, cm³). The road enters at the
+stage times through the interval's cubic Hermite polynomial, as in the CVODES integrator.
+
+Every element is solved to max|G| ≤ 1e-10 (``TOL_G`` in ``radau_car.c``): simplified
+Newton with the factors of the last Jacobian first, full Newton with a line search, new
+guesses and sub-elements when that fails. A run in which any element does not converge
+raises :class:`fdident.errors.SimulationError` naming the time (never a silent result).
+
+G, ∂G/∂Y and the car's outputs are CasADi SX functions generated to C and compiled with
+the driver ``radau_car.c`` once per car and damper model
+(:func:`fdident.identify.compile.shared_library`, cached on disk).
+"""
+
+from __future__ import annotations
+
+import ctypes
+from importlib.resources import files
+
+import casadi as ca
+import numpy as np
+
+from fdident.errors import SimulationError
+from fdident.identify.compile import shared_library
+
+#: Radau IIA, 2 stages: nodes c and coefficients a_ij.
+RADAU_C = (1.0 / 3.0, 1.0)
+RADAU_A = ((5.0 / 12.0, -1.0 / 12.0), (3.0 / 4.0, 1.0 / 4.0))
+#: Converged: largest stage residual [state units] (as ``TOL_G`` in radau_car.c).
+TOLERANCE = 1e-10
+#: Number of car outputs (QuarterCar._equations) evaluated per sample.
+N_OUTPUTS = 6
+
+_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
+_STATS = (
+    "newton_iterations",
+    "simplified_iterations",
+    "jacobians",
+    "restarts",
+    "elements",
+    "rejected_elements",
+    "elements_above_tolerance",
+)
+
+
+def elevation_at(road, tau):
+    """Road elevation c0 + c1 τ + c2 τ² + c3 τ³ at τ seconds into a sample interval [m]."""
+    return road[0] + tau * (road[1] + tau * (road[2] + tau * road[3]))
+
+
+class RadauCar:
+    """Compiled Radau IIA integration of a :class:`fdident.ride.quarter_car.QuarterCar`.
+
+    Parameters
+    ----------
+    car
+        The quarter car (its balances, outputs and parameter layout are used).
+    progress
+        ``progress(message)`` is told when the C code is compiled.
+
+    Raises
+    ------
+    fdident.errors.FitError
+        Without a working C compiler (the caller falls back to CVODES).
+    """
+
+    def __init__(self, car, progress=None):
+        self.n_x = car.n_states
+        self.n_parameters = len(car.CAR_PARAMETERS) + car.n_damper_parameters
+        library = shared_library("radau_car", self._source(car), progress)
+        self._lib = ctypes.CDLL(str(library))
+        self._lib.car_radau.restype = ctypes.c_int
+        self.stats = dict.fromkeys(_STATS, 0)
+
+    def _functions(self, car) -> list[ca.Function]:
+        n_x, n_car = self.n_x, len(car.CAR_PARAMETERS)
+        stages, y_in = ca.SX.sym("Y", 2 * n_x), ca.SX.sym("y_in", n_x)
+        road, p = ca.SX.sym("road", 4), ca.SX.sym("p", self.n_parameters)
+        h, tau0 = ca.SX.sym("h"), ca.SX.sym("tau0")
+        car_p, damper_p = p[:n_car], p[n_car:]
+        stage = [stages[i * n_x : (i + 1) * n_x] for i in range(2)]
+        balances = []
+        for i in range(2):
+            elevation = elevation_at(road, tau0 + RADAU_C[i] * h)
+            balances.append(car.balances(stage[i], elevation, car_p, damper_p))
+        q_in, _ = car.balances(y_in, road[0], car_p, damper_p)
+        scale = ca.jacobian(q_in, y_in)  # M = ∂Q/∂y at y_in: G in state units
+        flux = [b[1] for b in balances]
+        g = ca.vertcat(*[
+            ca.solve(scale, balances[i][0] - q_in
+                     - h * (RADAU_A[i][0] * flux[0] + RADAU_A[i][1] * flux[1]))
+            for i in range(2)
+        ])  # fmt: skip
+        # Embedded order-2 estimate over the nodes (0, 1/3, 1): h·(2/3 F(y_in) − F₁ + 1/3 F₂),
+        # the difference of the Radau weights from an order-2 quadrature; in state units.
+        _, flux_in = car.balances(y_in, elevation_at(road, tau0), car_p, damper_p)
+        error = ca.solve(scale, h * (2.0 / 3.0 * flux_in - flux[0] + 1.0 / 3.0 * flux[1]))
+        args = [stages, y_in, road, p, h, tau0]
+        state, x0 = ca.SX.sym("y", n_x), ca.SX.sym("x0")
+        outputs = car.output_function(state, x0, car_p, damper_p)
+        return [
+            ca.Function("car_g", args, [g]),
+            ca.Function("car_gj", args, [g, ca.densify(ca.jacobian(g, stages))]),
+            ca.Function("car_err", args, [error]),
+            ca.Function("car_out", [state, x0, p], [ca.densify(outputs)]),
+        ]
+
+    def _source(self, car) -> str:
+        generator = ca.CodeGenerator("radau_car.c", {"with_header": False})
+        for function in self._functions(car):
+            generator.add(function)
+        defines = f"#define NX {self.n_x}\n#define NS {2 * self.n_x}\n#define NO {N_OUTPUTS}\n"
+        driver = files("fdident.ride").joinpath("radau_car.c").read_text()
+        return generator.dump() + "\n" + defines + driver
+
+    def run(self, initial, hermite, road, p, step: float, solver):
+        """Integrate over every sample interval.
+
+        Parameters
+        ----------
+        initial
+            State at t = 0 (n_x,).
+        hermite
+            (4, n_intervals) cubic Hermite coefficients of the road on each interval
+            (elevation c0 + c1 τ + c2 τ² + c3 τ³, τ the time into the interval [s]).
+        road
+            Road elevation at the n_intervals + 1 sample times [m].
+        p
+            Car parameters then damper parameters (n_parameters,).
+        step
+            Sample interval [s].
+        solver
+            :class:`fdident.ride.config.SolverSettings`: elements at most ``max_step``
+            long, error per element within ``radau_tolerance`` (relative) and 1 % of it
+            (absolute, state units).
+
+        Returns
+        -------
+        states (n_x, n_intervals + 1) and outputs (N_OUTPUTS, n_intervals + 1).
+
+        Raises
+        ------
+        SimulationError
+            If an element did not converge (the run stops there; its time is named).
+        """
+        hermite = np.ascontiguousarray(np.asarray(hermite, dtype=float).T)
+        n = hermite.shape[0]
+        road = np.ascontiguousarray(road, dtype=float)
+        p = np.ascontiguousarray(p, dtype=float)
+        y0 = np.ascontiguousarray(initial, dtype=float)
+        states = np.empty((n + 1, self.n_x))
+        outputs = np.empty((n + 1, N_OUTPUTS))
+        residual = np.full(n, np.nan)
+        stats = np.zeros(len(_STATS), dtype=np.int64)
+        status = self._lib.car_radau(
+            ctypes.c_int(n), ctypes.c_double(step), ctypes.c_double(solver.max_step),
+            ctypes.c_double(solver.radau_tolerance), ctypes.c_double(0.01 * solver.radau_tolerance),
+            y0.ctypes.data_as(_DOUBLE_P), hermite.ctypes.data_as(_DOUBLE_P),
+            road.ctypes.data_as(_DOUBLE_P), p.ctypes.data_as(_DOUBLE_P),
+            states.ctypes.data_as(_DOUBLE_P), outputs.ctypes.data_as(_DOUBLE_P),
+            residual.ctypes.data_as(_DOUBLE_P),
+            stats.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)),
+        )  # fmt: skip
+        for key, value in zip(_STATS, stats, strict=True):
+            self.stats[key] += int(value)
+        if status < 0:
+            raise MemoryError("the quarter-car integrator could not allocate its work space")
+        if status > 0:
+            interval = status - 1
+            raise SimulationError(
+                f"the Radau step did not converge at t = {interval * step:.4g} s of "
+                f"{n * step:.4g} s (stage residual {residual[interval]:.3g} > {TOLERANCE:g}); "
+                "set solver.method: cvodes in the quarter-car file"
+            )
+        return states.T, outputs.T
