@@ -17,6 +17,14 @@ from fdident.identify.uncertainty import Uncertainty, t_quantile
 from fdident.parameters import SPECS, ParameterSet, parameters_document, write_yaml
 from fdident.units import from_si
 
+# A Wald interval the report does not trust (it suggests ``fdident profile`` for it): one that
+# spans more than a factor WIDE_FACTOR (log-scaled parameters) or more than ±WIDE_RELATIVE of
+# the value (affine ones), a correlation beyond ±SUSPECT_CORRELATION with another free
+# parameter, or an estimate or interval at or beyond a declared bound.
+WIDE_FACTOR = 2.0
+WIDE_RELATIVE = 0.5
+SUSPECT_CORRELATION = 0.9
+
 
 @dataclass
 class FitResult:
@@ -163,8 +171,9 @@ class FitResult:
         )
         return write_yaml(path, self.document(data_hash, force), header)
 
-    def report(self) -> str:
-        """A readable Markdown summary."""
+    def report(self, measurements=None, fit_dir=None) -> str:
+        """A readable Markdown summary; ``measurements`` and ``fit_dir`` (the data folder and
+        the folder of this report) complete the suggested ``fdident profile`` command."""
         lines = [
             "# Fit report",
             "",
@@ -224,4 +233,75 @@ class FitResult:
                           f"{row['systematic']:.2f}{flag}")  # fmt: skip
                 noise = f"{row['noise_sigma [N]']:.3g} | {row['ratio']:.2f} | {ratios}"
             lines.append(f"| {name} | {rms:.3g} | {noise} | {shown} |")
+        lines += ["", *self.profile_section(measurements, fit_dir)]
         return "\n".join(lines) + "\n"
+
+    def distrusted_intervals(self) -> dict[str, list[str]]:
+        """The free parameters whose Wald interval is suspect, each with the reasons."""
+        out: dict[str, list[str]] = {}
+        for i, name in enumerate(self.free):
+            reasons = []
+            value, se, (low, high) = self.parameters[name], self.std_error[name], self.ci95[name]
+            spec = SPECS[name]
+            if not math.isfinite(se):
+                reasons.append("its standard error is undetermined")
+            elif low > 0 and high / low > WIDE_FACTOR:
+                reasons.append(f"its 95 % interval spans a factor {high / low:.3g}")
+            elif low <= 0 < value and (high - low) / 2 > WIDE_RELATIVE * abs(value):
+                reasons.append(f"its 95 % interval is ±{50 * (high - low) / abs(value):.0f} %")
+            if name in self.uncertainty.at_bound:
+                reasons.append("it ended at or near its bound")
+            elif math.isfinite(se) and (low < spec.lower or high > spec.upper):
+                reasons.append("its interval reaches beyond a declared bound")
+            for j, other in enumerate(self.free):
+                c = self.correlation[i, j] if self.correlation.size else math.nan
+                if j != i and math.isfinite(c) and abs(c) > SUSPECT_CORRELATION:
+                    reasons.append(f"correlated with {other} ({c:+.2f})")
+            if reasons:
+                out[name] = reasons
+        return out
+
+    def profile_section(self, measurements=None, fit_dir=None) -> list[str]:
+        """The report's pointer to ``fdident profile``: the command for the parameters whose
+        Wald intervals are suspect, and the link to its report in ``profile/`` beside this one.
+
+        ``measurements`` and ``fit_dir`` fill in the command's paths when known.
+        """
+        from fdident.model.damper import ModelOptions
+
+        suspect = self.distrusted_intervals()
+        names = list(suspect) or list(self.free)
+        settings = getattr(self.settings, "as_dict", dict)()
+        defaults = ModelOptions().as_dict()
+        options = [f"--option {k}={v}" for k, v in settings.get("model_options", {}).items()
+                   if defaults.get(k) != v]  # fmt: skip
+        folder = "FIT_DIR" if fit_dir is None else str(fit_dir)
+        command = " ".join([
+            "fdident profile", "MEASUREMENTS_DIR" if measurements is None else str(measurements),
+            f"--params {folder}/fitted.yaml", f"--free {','.join(self.free)}",
+            f"--profile {','.join(names)}", *options, f"--out {folder}/profile",
+        ])  # fmt: skip
+        lines = ["## Profile likelihood", ""]
+        if suspect:
+            lines += ["The 95 % intervals above are Wald intervals, a linearisation at the "
+                      "optimum. They are not to be trusted here:", ""]  # fmt: skip
+            lines += [f"- {name}: {'; '.join(why)}" for name, why in suspect.items()]
+            lines += ["", "The profile likelihood tells what the data determine about them "
+                      "(each fixed on a grid, the others re-fitted):"]  # fmt: skip
+        else:
+            lines += ["No Wald interval above looks suspect (none wide, correlated beyond "
+                      f"±{SUSPECT_CORRELATION} or at a bound). The profile likelihood checks "
+                      "them without the linearisation:"]  # fmt: skip
+        if self.settings is not None and _non_default_settings(self.settings):
+            lines[-1] += " (with this fit's --config)"
+        lines += ["", f"    {command}", "",
+                  "Its results, when written there: "
+                  "[profile/profile_report.md](profile/profile_report.md)."]  # fmt: skip
+        return lines
+
+
+def _non_default_settings(settings) -> bool:
+    """Whether fit settings other than the model options differ from the defaults."""
+    mine = {k: v for k, v in settings.as_dict().items() if k != "model_options"}
+    defaults = {k: v for k, v in type(settings)().as_dict().items() if k != "model_options"}
+    return mine != defaults

@@ -1,0 +1,627 @@
+"""Profile likelihood: what the data really determine about each free parameter.
+
+For a profiled parameter P the fit is repeated with P fixed on a grid and every other
+free parameter (and each run's force offset) re-optimised; each grid point starts from the
+solution at its neighbour, walking outward from the optimum in both directions (Raue et
+al., Bioinformatics 25, 2009). With the force noise Gaussian of variance σ², estimated as
+at the optimum by the fit's covariance (s² = ‖e‖²/dof, :mod:`fdident.identify.uncertainty`,
+in the scaled residual units of the cost ½‖e‖²), twice the negative log-likelihood is
+‖e‖²/s² up to a constant, so along the profile
+
+    Δ(2·NLL)(P) = 2·(cost(P) − cost*) / s²,
+
+and the 95 % likelihood interval is where Δ(2·NLL) < χ²₁(0.95) = 3.84. For a model linear
+in its parameters this is exactly the Wald interval P̂ ± 1.96·SE of the covariance; where
+the two differ, the linearisation behind the Wald interval is what fails.
+
+The walk works in the coordinate u the fit uses (u = ln(P/P̂) for log-scaled parameters,
+u = (P − P̂)/s for affine ones). Its first step is half the Wald standard error in u (0.1 when
+that is not finite), then each step is sized so that √Δ(2·NLL) grows by about a quarter of
+√3.84 (at most doubling or halving, at most ``max_step``). A side ends when Δ(2·NLL) crosses
+3.84, at the parameter's bound, after ``max_points`` points, or when a point cannot be
+computed. The interval end is interpolated linearly in √Δ(2·NLL) (exact for a parabola).
+
+Verdicts: *identifiable* when both sides cross the threshold; *structurally
+non-identifiable* when neither does and Δ(2·NLL) stays below ``FLAT_TOLERANCE`` everywhere
+(the likelihood does not depend on P at all within its bounds); *practically
+non-identifiable* otherwise (at least one side stays below the threshold up to the bound or
+the end of the explored range). The two sides of every parameter are independent tasks for
+:func:`fdident.parallel.run_tasks`: serially, on a process pool or on Dask, with identical
+results.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from fdident.errors import ConfigError, FdidentError, FitError
+from fdident.identify.scaling import ParameterScaling
+from fdident.parameters import SPECS, ParameterSet
+from fdident.units import from_si
+
+#: χ²(1) 95 % quantile: the Δ(2·NLL) threshold of a 95 % likelihood interval (3.841).
+THRESHOLD = float(stats.chi2.ppf(0.95, 1))
+#: A profile is flat where Δ(2·NLL) stays below this everywhere explored (the trust region's
+#: restart tolerance, 1e-5 of the cost, is about 0.005 in Δ(2·NLL) on a 2-run data set).
+FLAT_TOLERANCE = 0.1
+#: Aimed growth of √Δ(2·NLL) per step: a quarter of √3.84, so about four steps to the threshold.
+TARGET_INCREMENT = 0.25 * math.sqrt(THRESHOLD)
+#: √THRESHOLD, and how near to it in √Δ(2·NLL) a point counts as at the crossing (±5 %).
+ROOT_THRESHOLD = math.sqrt(THRESHOLD)
+NEAR_THRESHOLD = 0.05 * ROOT_THRESHOLD
+#: Extra fits at most to narrow a crossing bracket that is wider than two aimed steps.
+MAX_REFINEMENTS = 6
+#: First step [u] when the Wald standard error is not finite (an undetermined parameter).
+UNDETERMINED_FIRST_STEP = 0.1
+#: Points whose Δ(2·NLL) lies below this are a lower cost than the fit's own optimum.
+BELOW_OPTIMUM = -FLAT_TOLERANCE
+
+SIDES = ("lower", "upper")
+VERDICTS = ("identifiable", "practically non-identifiable", "structurally non-identifiable",
+            "not determined")  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ProfileSettings:
+    """How far and how finely each profile is walked.
+
+    Attributes
+    ----------
+    max_points
+        Points per side at most (each is a fit).
+    first_step
+        First step as a fraction of the Wald standard error in u [-].
+    max_step
+        Largest step in u (a factor e per step for a log-scaled parameter).
+    """
+
+    max_points: int = 20
+    first_step: float = 0.5
+    max_step: float = 1.0
+
+    def validate(self) -> ProfileSettings:
+        if int(self.max_points) != self.max_points or self.max_points < 1:
+            raise ConfigError(f"max_points must be a whole number >= 1, got {self.max_points}",
+                              location="--max-points")  # fmt: skip
+        if not 0 < self.first_step <= 10:
+            raise ConfigError(f"first_step must be in (0, 10] standard errors, got "
+                              f"{self.first_step}")  # fmt: skip
+        if not self.max_step > 0:
+            raise ConfigError(f"max_step must be positive, got {self.max_step}")
+        return self
+
+
+@dataclass(frozen=True)
+class ProfilePoint:
+    """One fit of the profile: the profiled parameter fixed at ``value``."""
+
+    u: float  # profile coordinate (module docstring)
+    value: float  # profiled parameter [SI]
+    cost: float  # ½‖e‖² of the fit with the parameter fixed
+    converged: bool
+    iterations: int
+    parameters: dict[str, float]  # every free parameter at this point [SI]
+
+
+@dataclass(frozen=True)
+class Side:
+    """One side (lower or upper) of a profile, as one independent task computes it."""
+
+    points: tuple[ProfilePoint, ...]
+    end: str  # "crossed", "bound", "range", "failed" or "at bound" (the estimate is there)
+    message: str = ""
+
+
+@dataclass(frozen=True)
+class SideTask:
+    """Everything one side needs, as plain picklable data (no CasADi objects)."""
+
+    traces: object
+    optimum: ParameterSet
+    free: tuple[str, ...]
+    fit_settings: object  # FitSettings
+    name: str
+    direction: int  # -1 lower, +1 upper
+    first_step: float  # [u]
+    bound: float  # [u]
+    reference: float  # cost at the optimum
+    variance: float  # s², scaled residual units
+    settings: ProfileSettings
+
+
+def walk(evaluate, direction: int, first_step: float, bound: float, reference: float,
+         variance: float, settings: ProfileSettings) -> Side:  # fmt: skip
+    """Walk one side of a profile outward from the optimum (u = 0).
+
+    Parameters
+    ----------
+    evaluate
+        ``evaluate(u, warm) -> (value, cost, converged, iterations, parameters, warm)``: the
+        fit with the profiled parameter at u (``value`` [SI]), started from ``warm`` (None: the
+        optimum); ``parameters`` are the free ones there [SI]; the returned ``warm`` starts
+        the next point.
+    direction
+        -1 (lower side) or +1 (upper side).
+    first_step, bound
+        First step and the parameter's bound, in u.
+    reference, variance
+        Cost at the optimum and s²: Δ(2·NLL) = 2·(cost − reference)/variance.
+    settings
+        :class:`ProfileSettings`.
+
+    Returns
+    -------
+    Side
+        The points ordered outward. A crossing whose bracket is wider than two aimed steps
+        in √Δ(2·NLL) (a first step far too long, a kink) is narrowed by up to
+        ``MAX_REFINEMENTS`` fits at the interpolated crossing, each from the nearer point
+        below the threshold.
+    """
+    if direction * bound <= 0:
+        return Side((), "at bound", "the estimate lies at this bound")
+    points: list[ProfilePoint] = []
+
+    def root(point):
+        return math.sqrt(max(2.0 * (point.cost - reference) / variance, 0.0))
+
+    attempted = [0.0]  # where the last fit was tried [u], for the message of a failure
+
+    def run(target, warm):
+        attempted[0] = target
+        value, cost, converged, iterations, parameters, warm = evaluate(target, warm)
+        others = {k: float(v) for k, v in parameters.items()}
+        point = ProfilePoint(float(target), float(value), float(cost), bool(converged),
+                             int(iterations), others)  # fmt: skip
+        points.append(point)
+        return point, warm
+
+    def ordered(end, message=""):
+        return Side(tuple(sorted(points, key=lambda p: direction * p.u)), end, message)
+
+    below, below_warm, step = None, None, first_step  # the last point below the threshold
+    try:
+        while len(points) < settings.max_points:
+            u = 0.0 if below is None else below.u
+            target = u + direction * step
+            at_bound = direction * (target - bound) >= 0
+            target = bound if at_bound else target
+            point, warm = run(target, below_warm)
+            if root(point) >= ROOT_THRESHOLD:
+                _refine(run, root, below, below_warm, point, settings.max_points - len(points))
+                return ordered("crossed")
+            if at_bound:
+                return ordered("bound")
+            increment = root(point) - (0.0 if below is None else root(below))
+            factor = 2.0 if increment <= 0 else min(max(TARGET_INCREMENT / increment, 0.5), 2.0)
+            step = min(step * factor, settings.max_step)
+            below, below_warm = point, warm
+    except FdidentError as exc:
+        return ordered("failed", f"at u = {attempted[0]:.4g}: {exc}")
+    return ordered("range")
+
+
+def _refine(run, root, below, below_warm, above, budget: int) -> None:
+    """Narrow the bracket (below, above) of the threshold crossing: regula falsi on
+    √Δ(2·NLL) − √3.84 (Illinois variant: an end kept twice has its value halved)."""
+    low_u = 0.0 if below is None else below.u
+    f_low = (0.0 if below is None else root(below)) - ROOT_THRESHOLD
+    high_u, f_high = above.u, root(above) - ROOT_THRESHOLD
+    kept = None
+    for _ in range(min(MAX_REFINEMENTS, budget)):
+        if f_high - f_low <= 2 * TARGET_INCREMENT:
+            return  # as narrow as a normal step
+        if f_high <= NEAR_THRESHOLD or (below is not None and -f_low <= NEAR_THRESHOLD):
+            return  # a point lies at the crossing already
+        point, warm = run(low_u + f_low / (f_low - f_high) * (high_u - low_u), below_warm)
+        f_new = root(point) - ROOT_THRESHOLD
+        if f_new >= 0:
+            high_u, f_high = point.u, f_new
+            f_low = f_low / 2 if kept == "low" else f_low
+            kept = "low"
+        else:
+            below, below_warm, low_u, f_low = point, warm, point.u, f_new
+            f_high = f_high / 2 if kept == "high" else f_high
+            kept = "high"
+
+
+def profile_side(task: SideTask) -> Side:
+    """Compute one side of one profile (the task :func:`profile_likelihood` distributes)."""
+    from fdident.identify.solve import fit
+
+    scaling = ParameterScaling.build([task.name], task.optimum, task.fit_settings.scaling)
+    others = [n for n in task.free if n != task.name]
+    runs = list(task.traces)
+
+    if others:
+
+        def evaluate(u, warm):
+            value = scaling.to_physical([u])[0]
+            start = (warm or task.optimum).replace(**{task.name: value})
+            result = fit(runs, start, others, task.fit_settings)
+            parameters = {n: result.parameters[n] for n in task.free}
+            return (value, result.final_cost, result.success, result.iterations, parameters,
+                    result.parameters)  # fmt: skip
+
+    else:  # nothing else to re-optimise but the offsets, which are the mean residual per run
+        from fdident.identify.problem import ShootingProblem
+
+        problem = ShootingProblem(runs, task.optimum, [task.name], task.fit_settings)
+
+        def evaluate(u, warm):
+            w = problem.initial_guess(np.array([u]))
+            value = problem.scaling.to_physical([u])[0]
+            cost = 0.5 * float(np.sum(w[problem.index_e] ** 2))
+            return value, cost, True, 0, {task.name: value}, None
+
+    return walk(evaluate, task.direction, task.first_step, task.bound, task.reference,
+                task.variance, task.settings)  # fmt: skip
+
+
+@dataclass
+class Profile:
+    """The profile likelihood of one free parameter, with its interval and verdict."""
+
+    name: str
+    estimate: float  # [SI]
+    kind: str  # "log" or "affine" (the profile coordinate u)
+    slope: float  # dP/du at the estimate [SI]
+    std_error: float  # Wald standard error [SI]
+    wald: tuple[float, float]  # the fit's Wald 95 % interval [SI]
+    sides: dict[str, Side]
+    reference: float  # lowest cost found (the fit's, unless a profile point went lower)
+    variance: float  # s²
+    optimum_cost: float  # the fit's cost
+    optimum: dict[str, float]  # the free parameters at the fit's optimum [SI]
+    warnings: list[str] = field(default_factory=list)
+
+    def delta(self, cost: float) -> float:
+        """Δ(2·NLL) of a cost against the lowest found."""
+        return 2.0 * (cost - self.reference) / self.variance
+
+    @property
+    def std_error_u(self) -> float:
+        return self.std_error / self.slope if self.slope else math.nan
+
+    def to_value(self, u: float) -> float:
+        return self.estimate * math.exp(u) if self.kind == "log" else self.estimate + self.slope * u
+
+    def to_u(self, value: float) -> float:
+        if self.kind == "log":
+            return math.log(value / self.estimate) if value > 0 else -math.inf
+        return (value - self.estimate) / self.slope
+
+    def end_u(self, side: str) -> float | None:
+        """Where Δ(2·NLL) crosses the threshold on ``side`` [u], or None if it does not."""
+        previous_u, previous = 0.0, self.delta(self.optimum_cost)
+        for point in self.sides[side].points:
+            delta = self.delta(point.cost)
+            if delta >= THRESHOLD:
+                low, high = math.sqrt(max(previous, 0.0)), math.sqrt(delta)
+                fraction = (math.sqrt(THRESHOLD) - low) / (high - low) if high > low else 1.0
+                return previous_u + fraction * (point.u - previous_u)
+            previous_u, previous = point.u, delta
+        return None
+
+    def interval(self) -> tuple[float | None, float | None]:
+        """The profile-likelihood 95 % interval [SI]; None where the threshold is not crossed."""
+        ends = [self.end_u(side) for side in SIDES]
+        return tuple(None if u is None else self.to_value(u) for u in ends)  # type: ignore
+
+    def flat(self) -> bool:
+        costs = [p.cost for side in self.sides.values() for p in side.points]
+        return bool(costs) and max(self.delta(c) for c in costs) < FLAT_TOLERANCE
+
+    @property
+    def verdict(self) -> str:
+        crossed = [self.end_u(side) is not None for side in SIDES]
+        if all(crossed):
+            return "identifiable"
+        failed = [self.sides[s].end == "failed" for s in SIDES]
+        if any(f and not c for f, c in zip(failed, crossed, strict=True)):
+            return "not determined"
+        if not any(crossed) and self.flat():
+            return "structurally non-identifiable"
+        return "practically non-identifiable"
+
+    def wald_ratios(self) -> tuple[float, float]:
+        """Profile half-width / Wald half-width on the lower and upper side (in u; NaN where
+        either is missing)."""
+        out = []
+        for side, wald_end in zip(SIDES, self.wald, strict=True):
+            end = self.end_u(side)
+            try:
+                wald_u = self.to_u(wald_end)
+            except (ValueError, ZeroDivisionError):
+                wald_u = math.nan
+            ok = end is not None and math.isfinite(wald_u) and wald_u != 0
+            out.append(abs(end / wald_u) if ok else math.nan)
+        return out[0], out[1]
+
+    def agrees_with_wald(self, tolerance: float = 0.2) -> bool:
+        """Both half-widths within ``tolerance`` (relative) of the Wald interval's."""
+        return all(abs(r - 1.0) <= tolerance for r in self.wald_ratios())
+
+    def points(self) -> list[tuple[str, ProfilePoint]]:
+        """Every point with its side, ordered by value (the optimum included)."""
+        optimum = ProfilePoint(0.0, self.estimate, self.optimum_cost, True, 0, self.optimum)
+        rows = [("lower", p) for p in reversed(self.sides["lower"].points)]
+        return [*rows, ("optimum", optimum), *(("upper", p) for p in self.sides["upper"].points)]
+
+
+def profile_likelihood(
+    traces,
+    result,
+    names: list[str],
+    settings: ProfileSettings | None = None,
+    *,
+    workers: int = 1,
+    scheduler=None,
+    progress=None,
+) -> list[Profile]:
+    """Profile the likelihood of each named free parameter around a converged fit.
+
+    Parameters
+    ----------
+    traces
+        The data the fit was made to (:class:`fdident.rig.traces.Traces`).
+    result
+        The converged :class:`fdident.identify.result.FitResult` (optimum, cost, s², Wald).
+    names
+        Free parameters to profile.
+    settings
+        :class:`ProfileSettings`.
+    workers, scheduler
+        Where the sides run (:func:`fdident.parallel.run_tasks`).
+    progress
+        ``progress(done, total, name, side, Side)`` per finished side.
+
+    Raises
+    ------
+    FitError
+        For a name that is not free in ``result``, a fit that did not converge, or a
+        residual variance that is not positive.
+    """
+    from fdident.parallel import run_tasks
+
+    settings = (settings or ProfileSettings()).validate()
+    check_profiled(names, result.free)
+    if not result.success:
+        raise FitError(f"the fit did not converge ({result.status}): nothing to profile around")
+    variance = float(result.uncertainty.residual_variance)
+    if not (math.isfinite(variance) and variance > 0):
+        raise FitError(f"the fit's residual variance is {variance}: cannot scale the likelihood")
+    kind = getattr(result.settings, "scaling", "log")
+    tasks, meta = [], []
+    for name in names:
+        scaling = ParameterScaling.build([name], result.parameters, kind)
+        low, high = scaling.bounds()
+        slope = float(scaling.derivative([0.0])[0])
+        se_u = result.std_error[name] / slope
+        determined = math.isfinite(se_u) and se_u > 0
+        first = min(settings.first_step * se_u, settings.max_step) if determined else math.nan
+        first = first if determined else UNDETERMINED_FIRST_STEP
+        for direction, bound in ((-1, float(low[0])), (1, float(high[0]))):
+            tasks.append(SideTask(traces, result.parameters, tuple(result.free), result.settings,
+                                  name, direction, first, bound, result.final_cost, variance,
+                                  settings))  # fmt: skip
+        meta.append((name, scaling.kinds[0], slope))
+
+    def report(done, total, index, side):
+        if progress is not None:
+            task = tasks[index]
+            progress(done, total, task.name, SIDES[(task.direction + 1) // 2], side)
+
+    sides = run_tasks(profile_side, tasks, workers=workers, scheduler=scheduler,
+                      progress=report)  # fmt: skip
+    costs = [p.cost for s in sides for p in s.points]
+    reference = min([result.final_cost, *costs])
+    profiles = []
+    for k, (name, kind_u, slope) in enumerate(meta):
+        profile = Profile(name, result.parameters[name], kind_u, slope, result.std_error[name],
+                          tuple(result.ci95[name]), dict(zip(SIDES, sides[2 * k : 2 * k + 2],
+                                                             strict=True)),
+                          reference, variance, result.final_cost,
+                          {n: result.parameters[n] for n in result.free})  # fmt: skip
+        _check(profile)
+        profiles.append(profile)
+    return profiles
+
+
+def check_profiled(names: list[str], free: list[str]) -> list[str]:
+    """Validate the names to profile: known, not repeated, and free in the fit."""
+    if not names:
+        raise FitError("no parameters to profile given", location="--profile")
+    unknown = [n for n in names if n not in SPECS]
+    if unknown:
+        raise FitError(f"unknown parameter(s) {unknown} to profile; see fdident.parameters",
+                       location="--profile")  # fmt: skip
+    if len(set(names)) != len(names):
+        raise FitError(f"parameters to profile repeated: {names}", location="--profile")
+    fixed = [n for n in names if n not in free]
+    if fixed:
+        raise FitError(f"{fixed} to profile are not free (--free {','.join(free)}): a profile "
+                       "re-optimises the free parameters around a free one",
+                       location="--profile")  # fmt: skip
+    return list(names)
+
+
+def _check(profile: Profile) -> None:
+    """Say loudly what makes a profile less than trustworthy."""
+    name = profile.name
+    below = profile.delta(profile.optimum_cost)
+    if below > -BELOW_OPTIMUM:
+        profile.warnings.append(
+            f"a profile point reached a cost Δ(2·NLL) = {below:.3g} below the fit's: the fit had "
+            "not reached the minimum; every Δ is measured from the lowest cost found"
+        )
+    for side_name, side in profile.sides.items():
+        failed = [p for p in side.points if not p.converged]
+        if failed:
+            values = ", ".join(f"{_in_file_unit(name, p.value):.4g}" for p in failed)
+            profile.warnings.append(
+                f"{name} {side_name} side: the re-optimisation did not converge at {values} "
+                f"{SPECS[name].file_unit}; those costs are upper bounds of the profile"
+            )
+        if side.end == "failed":
+            profile.warnings.append(f"{name} {side_name} side stopped: {side.message}")
+        elif side.end == "range" and profile.end_u(side_name) is None:
+            last = side.points[-1].value
+            profile.warnings.append(
+                f"{name} {side_name} side: still below the threshold at "
+                f"{_in_file_unit(name, last):.4g} {SPECS[name].file_unit} after "
+                f"{len(side.points)} points (raise max_points to walk further)"
+            )
+
+
+def _in_file_unit(name: str, value: float) -> float:
+    return from_si(value, SPECS[name].file_unit)
+
+
+# Output ---------------------------------------------------------------------------------------
+
+
+def profiles_table(profiles: list[Profile]) -> pd.DataFrame:
+    """``profiles.csv``: one row per point, values in file units, ordered by value."""
+    free = sorted({k for pr in profiles for _, p in pr.points() for k in p.parameters},
+                  key=list(SPECS).index)  # fmt: skip
+    rows = []
+    for profile in profiles:
+        unit = SPECS[profile.name].file_unit
+        for side, point in profile.points():
+            row = {
+                "parameter": profile.name,
+                "unit": unit,
+                "side": side,
+                "value": _in_file_unit(profile.name, point.value),
+                "delta_2nll": profile.delta(point.cost),
+                "wald_delta_2nll": (point.u / profile.std_error_u) ** 2,
+                "cost": point.cost,
+                "converged": point.converged,
+                "iterations": point.iterations,
+            }
+            for k in free:
+                value = point.parameters.get(k)
+                row[f"{k} [{SPECS[k].file_unit}]"] = (
+                    math.nan if value is None else _in_file_unit(k, value)
+                )
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def summary_table(profiles: list[Profile]) -> pd.DataFrame:
+    """One row per profiled parameter: estimate, Wald and profile intervals, verdict."""
+    rows = []
+    for profile in profiles:
+        unit = SPECS[profile.name].file_unit
+        low, high = profile.interval()
+        ratio_low, ratio_high = profile.wald_ratios()
+
+        def conv(v, name=profile.name):
+            return math.nan if v is None else _in_file_unit(name, v)
+
+        rows.append({
+            "parameter": profile.name, "unit": unit, "estimate": conv(profile.estimate),
+            "wald_low": conv(profile.wald[0]), "wald_high": conv(profile.wald[1]),
+            "profile_low": conv(low), "profile_high": conv(high),
+            "lower_end": profile.sides["lower"].end, "upper_end": profile.sides["upper"].end,
+            "ratio_lower": ratio_low, "ratio_upper": ratio_high, "verdict": profile.verdict,
+        })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def report(profiles: list[Profile]) -> str:
+    """``profile_report.md``: the intervals, the verdicts and the plots."""
+    first = profiles[0]
+    lines = [
+        "# Profile likelihood",
+        "",
+        f"Each profiled parameter is fixed on a grid and the other free parameters and force "
+        f"offsets re-fitted, each point from its neighbour. Δ(2·NLL) = 2·(cost − cost*)/s² "
+        f"with the fit's residual variance s² = {first.variance:.4g} (scaled units, as in its "
+        f"covariance) and cost* = {first.reference:.8g}; the 95 % interval is where "
+        f"Δ(2·NLL) < {THRESHOLD:.3f} (χ² with one degree of freedom). The Wald interval is the "
+        "fit's (covariance); the ratios are profile / Wald half-widths (1 = the linearisation "
+        "holds).",
+        "",
+        "| parameter | unit | estimate | Wald 95 % CI | profile 95 % CI | ratio lower / upper "
+        "| verdict |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row, profile in zip(summary_table(profiles).itertuples(), profiles, strict=True):
+        ends = []
+        for value, side in ((row.profile_low, "lower"), (row.profile_high, "upper")):
+            end = profile.sides[side].end
+            ends.append(f"{value:.5g}" if math.isfinite(value) else f"none ({end})")
+        ratios = " / ".join("-" if not math.isfinite(r) else f"{r:.2f}"
+                            for r in (row.ratio_lower, row.ratio_upper))  # fmt: skip
+        wald = (f"[{row.wald_low:.5g}, {row.wald_high:.5g}]"
+                if math.isfinite(row.wald_low) and math.isfinite(row.wald_high)
+                else "undetermined")  # fmt: skip
+        lines.append(
+            f"| {row.parameter} | {row.unit} | {row.estimate:.5g} | {wald} | "
+            f"[{ends[0]}, {ends[1]}] | {ratios} | **{row.verdict}** |"
+        )
+    lines += ["", "Side ends: crossed (the threshold), bound (the parameter's declared bound "
+              "reached below the threshold), range (max_points reached), failed.", ""]  # fmt: skip
+    warnings = [w for p in profiles for w in p.warnings]
+    lines += ["## Warnings", "", *([f"- {w}" for w in warnings] or ["- none"]), ""]
+    lines += ["## Profiles", ""]
+    lines += [f"![{p.name}](profile_{p.name}.png)" for p in profiles]
+    return "\n".join(lines) + "\n"
+
+
+def plot_profile(profile: Profile, path, size=(7.0, 4.5), dpi: int = 100):
+    """One profile: Δ(2·NLL) against the parameter, the threshold and the Wald parabola."""
+    from fdident.analysis.plots import new_figure, save_figure
+
+    unit = SPECS[profile.name].file_unit
+    figure = new_figure(size, dpi)
+    axes = figure.subplots()
+    points = profile.points()
+    u = np.array([p.u for _, p in points])
+    x = np.array([_in_file_unit(profile.name, p.value) for _, p in points])
+    delta = np.array([profile.delta(p.cost) for _, p in points])
+    axes.plot(x, delta, "o-", color="C0", markersize=4, label="profile (re-optimised)")
+    bad = np.array([not p.converged for _, p in points])
+    if bad.any():
+        axes.plot(x[bad], delta[bad], "x", color="C3", markersize=8, label="not converged")
+    se = profile.std_error_u
+    if math.isfinite(se) and se > 0:
+        grid = np.linspace(u.min(), u.max(), 200)
+        wald_x = [_in_file_unit(profile.name, profile.to_value(g)) for g in grid]
+        axes.plot(wald_x, (grid / se) ** 2, "--", color="C1", label="Wald parabola")
+    axes.axhline(THRESHOLD, color="0.3", linewidth=1, label=f"95 % threshold {THRESHOLD:.2f}")
+    for end in profile.interval():
+        if end is not None:
+            axes.axvline(_in_file_unit(profile.name, end), color="C0", linestyle=":")
+    top = max(1.5 * THRESHOLD, min(float(np.max(delta)), 4 * THRESHOLD)) * 1.05
+    axes.set_ylim(-0.05 * top, top)
+    if profile.kind == "log":
+        axes.set_xscale("log")
+    axes.set_xlabel(f"{profile.name} [{unit}]")
+    axes.set_ylabel("Δ(2·NLL)")
+    axes.set_title(f"{profile.name}: {profile.verdict}")
+    axes.grid(True, alpha=0.3)
+    axes.legend(fontsize=8, loc="best")
+    return save_figure(figure, path)
+
+
+def write_profiles(profiles: list[Profile], out_dir) -> list:
+    """Write ``profiles.csv``, ``profile_summary.csv``, ``profile_report.md`` and one PNG per
+    parameter into ``out_dir`` (a staging folder)."""
+    from pathlib import Path
+
+    out_dir = Path(out_dir)
+    written = [out_dir / "profiles.csv", out_dir / "profile_summary.csv",
+               out_dir / "profile_report.md"]  # fmt: skip
+    profiles_table(profiles).to_csv(written[0], index=False, float_format="%.10g")
+    summary_table(profiles).to_csv(written[1], index=False, float_format="%.8g")
+    written[2].write_text(report(profiles), encoding="utf-8")
+    for profile in profiles:
+        written.append(plot_profile(profile, out_dir / f"profile_{profile.name}.png"))
+    return written
