@@ -162,7 +162,10 @@ def _run_batch(args, requests, scheduler, say) -> int:
     from fdident.identify.batch import compare_batch, fit_in_worker
     from fdident.parallel import run_tasks
 
-    where = f"on {scheduler}" if scheduler else f"{args.workers} at a time"
+    if scheduler == "local":
+        where = f"on a Dask LocalCluster of {args.workers} workers"
+    else:
+        where = f"on {scheduler}" if scheduler else f"{args.workers} at a time"
     say(f"fitting {len(requests[0].free)} parameters to each of {len(requests)} data sets, "
         f"{where} ({', '.join(requests[0].free)})")  # fmt: skip
 
