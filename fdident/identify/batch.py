@@ -245,8 +245,9 @@ class BatchComparison:
     ----------
     table
         One row per damper and free parameter (``batch.csv``): value, standard error and
-        95 % CI in file units, convergence, the leave-one-out deviation z and whether it
-        is flagged, and the parameter's batch statistics.
+        95 % CI in file units, convergence, whether it was compared (converged, with a
+        finite standard error), the leave-one-out deviation z and whether it is flagged,
+        and the parameter's batch statistics (``between_sd`` on the comparison scale).
     summary
         One row per free parameter: batch mean and sample standard deviation (file units),
         weighted mean, between-damper spread τ, Cochran's Q and its p-value, I², and the
@@ -293,13 +294,16 @@ class BatchComparison:
                 cell = f"{r['value']:.5g} [{r['ci_low']:.5g}, {r['ci_high']:.5g}]"
                 if math.isfinite(r["z"]):
                     cell += f", z {r['z']:+.2f}" + (" **flagged**" if r["flagged"] else "")
+                elif r["converged"] and not r["compared"]:
+                    cell += ", no standard error: not compared"
                 cells.append(cell)
             converged = "yes" if rows["converged"].iloc[0] else "**no**"
             lines.append(f"| {damper} | {converged} | " + " | ".join(cells) + " |")
         lines += ["", "## Batch", "",
-                  "Mean and sample standard deviation over the converged dampers; the weighted "
-                  "mean and the between-damper spread τ (the scatter beyond the standard "
-                  "errors) on the comparison scale: relative for log-scaled parameters.", "",
+                  "Mean and sample standard deviation over the converged dampers; the "
+                  "inverse-variance weighted mean (geometric for log-scaled parameters) and the "
+                  "between-damper spread τ, the scatter beyond the standard errors (relative "
+                  "for log-scaled parameters).", "",
                   "| parameter | unit | mean | SD | weighted mean | τ | Cochran's Q (dof) | "
                   "p | I² | flagged |", "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
         for s in self.summary.itertuples():
@@ -366,8 +370,8 @@ def compare_batch(results: dict[str, FitResult]) -> BatchComparison:
                 "damper": n, "converged": bool(r.success), "status": r.status,
                 "parameter": p, "unit": unit, "value": from_si(r.parameters[p], unit),
                 "std_error": from_si(r.std_error[p], unit), "ci_low": from_si(low, unit),
-                "ci_high": from_si(high, unit), "z": float(z.get(n, math.nan)),
-                "flagged": n in flagged, **batch,
+                "ci_high": from_si(high, unit), "compared": n in usable[p],
+                "z": float(z.get(n, math.nan)), "flagged": n in flagged, **batch,
             })  # fmt: skip
         summary.append({
             "parameter": p, "unit": unit, "scale": batch["scale"], "dampers": len(usable[p]),

@@ -7,6 +7,7 @@ away from every truth. Three share one truth, a fourth has its preload valve are
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 
@@ -178,3 +179,15 @@ def test_a_duplicate_name_error_names_both_folders(folders, tmp_path, capsys):
     assert code == 2
     message = capsys.readouterr().err
     assert "same name 'same1'" in message and str(other) in message
+
+
+def test_a_parameter_without_standard_error_is_not_compared(fits):
+    unresolved = dataclasses.replace(
+        fits["different"], std_error={**fits["different"].std_error, "A_PVO": math.inf}
+    )
+    comparison = compare_batch({"same1": fits["same1"], "same2": fits["same2"],
+                                "unresolved": unresolved})  # fmt: skip
+    dampers = comparison.summary.set_index("parameter")["dampers"]
+    assert dampers["A_PVO"] == 2 and dampers["g_PVR"] == 3
+    assert "unresolved" not in comparison.flagged  # far off, but its A_PVO has no SE
+    assert "no standard error: not compared" in comparison.report()
