@@ -11,6 +11,7 @@ import pytest
 
 from fdident.cli import main
 from fdident.errors import ConfigError
+from fdident.ride.config import QuarterCarConfig, SolverSettings
 from fdident.ride.study import (
     StudySettings,
     load_study_settings,
@@ -99,9 +100,17 @@ def test_study_pairs_dampers_and_keeps_the_history_case(serial_study):
     assert len(serial_study.summary) == 1
 
 
-def test_process_pool_equals_serial(tab1, serial_study):
-    pooled = run_study(tab1, SMALL, workers=2)
-    np.testing.assert_array_equal(_values(pooled), _values(serial_study))
+def test_threads_equal_serial(tab1, serial_study):
+    threaded = run_study(tab1, SMALL, workers=2)  # the compiled integrator runs on threads
+    np.testing.assert_array_equal(_values(threaded), _values(serial_study))
+
+
+def test_process_pool_equals_serial_with_cvodes(tab1):
+    config = QuarterCarConfig(solver=SolverSettings(method="cvodes"))
+    settings = StudySettings(roads=("C-D",), speeds=(20.0,), seeds=(0,), distance=5.0)
+    serial = run_study(tab1, settings, config, workers=1)
+    pooled = run_study(tab1, settings, config, workers=2)
+    np.testing.assert_array_equal(_values(pooled), _values(serial))
 
 
 def test_dask_cluster_equals_serial(tab1, serial_study):

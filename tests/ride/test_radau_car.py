@@ -1,0 +1,121 @@
+"""The quarter car's compiled Radau integrator (fdident.ride.radau_car) against CVODES."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from fdident.errors import ConfigError, SimulationError
+from fdident.model.damper import DamperModel
+from fdident.parameters import NAMES
+from fdident.ride.config import QuarterCarConfig, SolverSettings
+from fdident.ride.quarter_car import QuarterCar
+from fdident.ride.roads import (
+    REFERENCE_SPATIAL_FREQUENCY,
+    WAVINESS,
+    displacement_psd,
+    road_level,
+    synthesize_profile,
+)
+
+CVODES_TIGHT = SolverSettings(
+    relative_tolerance=1e-10, absolute_tolerance=1e-12, max_steps=10**6, method="cvodes"
+)
+
+
+@pytest.fixture(scope="module")
+def fd_model():
+    return DamperModel({"variant": "fd"})
+
+
+def test_radau_is_as_accurate_as_cvodes_at_its_default_tolerances(tab1, fd_model):
+    # E-F at 20 m/s: the wheel lifts off and the end stops engage (the hardest case).
+    profile = synthesize_profile("E-F", 20.0, 3)
+
+    def drive(solver):
+        car = QuarterCar(fd_model, QuarterCarConfig(solver=solver))
+        return car.drive(profile, 20.0, 20.0, 1000.0, tab1)
+
+    reference = drive(CVODES_TIGHT)
+    assert np.max(np.abs(reference.stop_force)) > 1e3  # the stops were reached
+    body = np.max(np.abs(reference.body_acceleration))
+    tyre_rms = np.sqrt(np.mean(reference.tyre_force**2))
+
+    def errors(result):
+        return (
+            np.max(np.abs(result.damper_force - reference.damper_force)),  # [N]
+            np.max(np.abs(result.body_acceleration - reference.body_acceleration)) / body,
+            abs(np.sqrt(np.mean(result.tyre_force**2)) / tyre_rms - 1),
+        )
+
+    radau, cvodes = errors(drive(SolverSettings())), errors(drive(SolverSettings(method="cvodes")))
+    assert radau[0] < 2.0 and radau[1] < 1e-4 and radau[2] < 1e-6
+    for ours, theirs in zip(radau, cvodes, strict=True):
+        assert ours <= 1.2 * theirs
+
+
+def test_conservation_form_is_the_cvodes_ode(tab1, fd_model):
+    car = QuarterCar(fd_model)
+    rng = np.random.default_rng(0)
+    carp = car.car_vector(tab1)
+    for _ in range(5):
+        state = np.concatenate(
+            [rng.normal(0, 0.02, 2), rng.normal(0, 0.5, 2), 2.0 + rng.uniform(-1, 3, 3), [0.5]]
+        )
+        y = ca.SX.sym("y", car.n_states)
+        storage, flux = car.balances(y, 0.01, carp, tab1.vector())
+        jacobian = ca.Function("m", [y], [ca.jacobian(storage, y), flux])(state)
+        derivative = np.linalg.solve(np.asarray(jacobian[0]), np.asarray(jacobian[1]).ravel())
+        ode = ca.Function("f", [car._dae["x"], car._dae["u"], car._dae["p"], car._dae["t"]],
+                          [car._dae["ode"]])  # fmt: skip
+        expected = np.asarray(
+            ode(state, [0, 0.01, 0, 0, 0], np.concatenate([carp, tab1.vector()]), 0.0)
+        ).ravel()
+        np.testing.assert_allclose(derivative, expected, rtol=1e-9, atol=1e-9)
+
+
+class NanDamper:
+    """A damper whose pressure rate is not a number: no integrator can step it."""
+
+    n_states = 1
+
+    def __init__(self):
+        s, x, v, p = ca.SX.sym("s", 1), ca.SX.sym("x"), ca.SX.sym("v"), ca.SX.sym("p", len(NAMES))
+        self.rhs = ca.Function("nan_rhs", [s, x, v, p], [ca.sqrt(-1 - s**2)])
+        self.force = ca.Function("nan_force", [s, x, v, p], [100 * v])
+
+    def initial_state(self, params):
+        return np.zeros(1)
+
+    def stroke(self, params):
+        return (-0.08, 0.08)
+
+
+def test_an_element_that_does_not_converge_stops_the_run_loudly(tab1):
+    car = QuarterCar(NanDamper())
+    time = np.arange(11) / 1000.0
+    with pytest.raises(SimulationError, match=r"did not converge at t = 0 s"):
+        car.simulate(time, np.zeros(11), np.zeros(11), tab1)
+
+
+def test_solver_settings_reject_unknown_methods_and_bad_tolerances():
+    with pytest.raises(ConfigError, match="method"):
+        SolverSettings(method="euler").validate()
+    with pytest.raises(ConfigError, match="radau_tolerance"):
+        SolverSettings(radau_tolerance=0.0).validate()
+    with pytest.raises(ConfigError, match="max_step"):
+        SolverSettings(max_step=-1e-3).validate()
+
+
+def test_profile_by_fft_equals_the_direct_cosine_sum():
+    profile = synthesize_profile("C-D", 50.0, 7)
+    low, high = profile.band
+    step = 1.0 / 50.0
+    n = low + step * (np.arange(int(round((high - low) / step))) + 0.5)
+    amplitude = np.sqrt(
+        2 * displacement_psd(n, road_level("C-D"), REFERENCE_SPATIAL_FREQUENCY, WAVINESS) * step
+    )
+    phase = np.random.default_rng(7).uniform(0, 2 * np.pi, n.size)
+    direct = np.cos(2 * np.pi * n[None, :] * profile.distance[:, None] + phase) @ amplitude
+    np.testing.assert_allclose(profile.elevation, direct, rtol=0, atol=1e-14)
