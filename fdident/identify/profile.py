@@ -576,7 +576,12 @@ def report(profiles: list[Profile]) -> str:
 
 
 def plot_profile(profile: Profile, path, size=(7.0, 4.5), dpi: int = 100):
-    """One profile: Δ(2·NLL) against the parameter, the threshold and the Wald parabola."""
+    """One profile: Δ(2·NLL) against the parameter, the threshold and the Wald parabola.
+
+    The axes show the points up to 4× the threshold (a far first step of an undetermined
+    Wald error would squeeze the rest); the x axis is logarithmic for a log-scaled parameter
+    explored over more than a factor 3.
+    """
     from fdident.analysis.plots import new_figure, save_figure
 
     unit = SPECS[profile.name].file_unit
@@ -586,23 +591,31 @@ def plot_profile(profile: Profile, path, size=(7.0, 4.5), dpi: int = 100):
     u = np.array([p.u for _, p in points])
     x = np.array([_in_file_unit(profile.name, p.value) for _, p in points])
     delta = np.array([profile.delta(p.cost) for _, p in points])
+    shown = delta <= 4 * THRESHOLD
     axes.plot(x, delta, "o-", color="C0", markersize=4, label="profile (re-optimised)")
     bad = np.array([not p.converged for _, p in points])
     if bad.any():
         axes.plot(x[bad], delta[bad], "x", color="C3", markersize=8, label="not converged")
     se = profile.std_error_u
     if math.isfinite(se) and se > 0:
-        grid = np.linspace(u.min(), u.max(), 200)
+        grid = np.linspace(u[shown].min(), u[shown].max(), 200)
         wald_x = [_in_file_unit(profile.name, profile.to_value(g)) for g in grid]
         axes.plot(wald_x, (grid / se) ** 2, "--", color="C1", label="Wald parabola")
+    else:
+        axes.plot([], [], " ", label="Wald: undetermined")
     axes.axhline(THRESHOLD, color="0.3", linewidth=1, label=f"95 % threshold {THRESHOLD:.2f}")
     for end in profile.interval():
         if end is not None:
             axes.axvline(_in_file_unit(profile.name, end), color="C0", linestyle=":")
-    top = max(1.5 * THRESHOLD, min(float(np.max(delta)), 4 * THRESHOLD)) * 1.05
-    axes.set_ylim(-0.05 * top, top)
-    if profile.kind == "log":
+    low, high = float(x[shown].min()), float(x[shown].max())
+    logarithmic = profile.kind == "log" and low > 0 and high / low > 3
+    if logarithmic:
         axes.set_xscale("log")
+        axes.set_xlim(low / 1.1, high * 1.1)
+    elif high > low:
+        axes.set_xlim(low - 0.05 * (high - low), high + 0.05 * (high - low))
+    top = max(1.5 * THRESHOLD, float(np.max(delta[shown]))) * 1.05
+    axes.set_ylim(-0.05 * top, top)
     axes.set_xlabel(f"{profile.name} [{unit}]")
     axes.set_ylabel("Δ(2·NLL)")
     axes.set_title(f"{profile.name}: {profile.verdict}")
