@@ -1,14 +1,19 @@
 """Rig-test simulation: sine tests to periodic steady state and measured inputs.
 
-The integrator (CVODES or IDAS) is built once per option set with the damper
-parameters as symbols, and called once per cycle (sine) or per chunk of samples
-(measured input) with grid output. Tolerances live in one place,
+By default both run compiled C with the fit's converged Radau IIA element (conservation
+form, Newton to 1e-10): sine tests with the analytic sine at the stage times and the whole
+cycle loop in C (:mod:`fdident.sine_map`), measured inputs through the fit's own sample map
+(:class:`fdident.identify.radau.RadauMap`), so a heatmap simulates the discretisation the fit
+uses. CVODES or IDAS (``SimulationSettings.integrator``) remain as references: built once per
+option set with the damper parameters as symbols, called once per cycle (sine) or per chunk
+of samples (measured input) with grid output. Every setting lives in one place,
 :class:`SimulationSettings`.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field, fields
 from functools import cached_property
 
@@ -21,6 +26,11 @@ from fdident.model.damper import DamperModel, stroke_limits
 from fdident.parameters import ParameterSet
 from fdident.plan import SineRun, TestPlan
 
+#: ``radau`` (compiled, default) and the SUNDIALS references.
+INTEGRATORS = ("radau", "cvodes", "idas")
+#: A Radau element is converged at this largest residual [MPa, cm³] (``radau_map.c``).
+RADAU_TOLERANCE = 1e-10
+
 
 @dataclass
 class SimulationSettings:
@@ -29,10 +39,20 @@ class SimulationSettings:
     Attributes
     ----------
     integrator
-        ``cvodes`` (BDF, default) or ``idas``.
+        ``radau`` (default: compiled fixed-step Radau IIA, each element converged to
+        1e-10), or the adaptive SUNDIALS references ``cvodes`` (BDF) and ``idas``.
+    elements_per_point
+        ``radau``: Radau elements per output interval of a sine test (``points_per_cycle``
+        of them per cycle) [-].
+    sample_element
+        ``radau``: longest Radau element of a measured input [s]; a sample interval dt is
+        split into ⌈0.99·dt / sample_element⌉ elements (3 at 1 kHz: peaks within 0.36 N of a
+        CVODES 1e-10 reference over the Tab. 3 plan, 2 gave 0.70 N).
+    threads
+        ``radau``: threads a plan's sine tests are shared out on [-].
     rtol, atol
-        Relative and absolute tolerance; atol applies to scaled states [MPa, cm³].
-        1e-6 / 1e-8 agreed with a 1e-8 / 1e-10 reference within 0.1 N.
+        ``cvodes``/``idas``: relative and absolute tolerance; atol applies to scaled states
+        [MPa, cm³]. 1e-6 / 1e-8 agreed with a 1e-8 / 1e-10 reference within 0.1 N.
     max_num_steps
         Step cap of one integrator call, so a bad parameter set fails instead of hanging.
     points_per_cycle
@@ -45,7 +65,10 @@ class SimulationSettings:
         Samples per integrator call for measured inputs [-].
     """
 
-    integrator: str = "cvodes"
+    integrator: str = "radau"
+    elements_per_point: int = 2
+    sample_element: float = 1.0 / 3000.0
+    threads: int = 2
     rtol: float = 1e-6
     atol: float = 1e-8
     max_num_steps: int = 50_000
@@ -55,8 +78,10 @@ class SimulationSettings:
     chunk_samples: int = 500
 
     def validate(self) -> SimulationSettings:
-        if self.integrator not in ("cvodes", "idas"):
-            raise ConfigError(f"integrator {self.integrator!r} is not cvodes or idas")
+        if self.integrator not in INTEGRATORS:
+            raise ConfigError(
+                f"integrator {self.integrator!r} is not one of {', '.join(INTEGRATORS)}"
+            )
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name != "integrator" and not value > 0:
@@ -141,6 +166,11 @@ def filter_displacement(time: np.ndarray, x: np.ndarray, cutoff: float | None) -
     return sosfiltfilt(sos, x, padtype="odd", padlen=padlen) if x.size > 27 else x
 
 
+def cycle_samples(time: np.ndarray, frequency: float) -> int:
+    """Sample intervals of a record's first cycle (at least 2): what its pre-roll repeats."""
+    return max(int(np.searchsorted(time, time[0] + 1.0 / frequency)), 2)
+
+
 class Simulator:
     """Simulates rig tests of one damper model; integrators are built once and reused.
 
@@ -163,6 +193,47 @@ class Simulator:
     # Integrators, built once ----------------------------------------------------------------
 
     @cached_property
+    def _compiled(self) -> bool:
+        """Whether the compiled Radau maps are used (``radau`` and a working C compiler)."""
+        from fdident.identify.compile import c_compiler
+
+        if self.settings.integrator != "radau":
+            return False
+        if c_compiler() is None:
+            message = "no C compiler found (set $CC or install cc/gcc): simulating with CVODES"
+            warnings.warn(message, RuntimeWarning, stacklevel=3)
+            return False
+        return True
+
+    @cached_property
+    def _sine_map(self):
+        """Sine tests to steady state in C (:class:`fdident.compiled.SineMap`)."""
+        from fdident.compiled import SineMap  # imports the fit's package, which imports this
+
+        s = self.settings
+        return SineMap(self.model, elements=s.elements_per_point, threads=s.threads)
+
+    @cached_property
+    def _sample_maps(self) -> dict:
+        """Measured records through the fit's sample map in C, by elements per sample."""
+        return {}
+
+    def _sample_map(self, dt: float):
+        """The compiled map for records sampled every ``dt`` [s] (built once per element count)."""
+        from fdident.compiled import SampleMap
+
+        # 1 % slack: a sampling rate a little below 3 kHz still gets one element per sample.
+        elements = max(1, math.ceil(0.99 * dt / self.settings.sample_element))
+        if elements not in self._sample_maps:
+            self._sample_maps[elements] = SampleMap(self.model, elements=elements)
+        return self._sample_maps[elements]
+
+    @property
+    def _sundials(self) -> str:
+        """The SUNDIALS integrator of the reference path."""
+        return "cvodes" if self.settings.integrator == "radau" else self.settings.integrator
+
+    @cached_property
     def _sine_integrator(self) -> ca.Function:
         """One cycle of a sine test in normalised time τ = f·t ∈ [0, 1]."""
         m = self.model
@@ -175,7 +246,7 @@ class Simulator:
         dae = {"x": m.state, "t": tau, "p": ca.vertcat(m.p, amplitude, frequency), "ode": ode}
         grid = np.arange(1, self.settings.points_per_cycle + 1) / self.settings.points_per_cycle
         return ca.integrator(
-            "sine_cycle", self.settings.integrator, dae, 0.0, grid,
+            "sine_cycle", self._sundials, dae, 0.0, grid,
             self.settings.integrator_options(),
         )  # fmt: skip
 
@@ -195,7 +266,7 @@ class Simulator:
         # error test on the lightly damped accumulator mode with noisy measured input.
         options = {**self.settings.integrator_options(), "max_order": 2}
         return ca.integrator(
-            "sample_chunk", self.settings.integrator, dae, 0.0, grid, options
+            "sample_chunk", self._sundials, dae, 0.0, grid, options
         )  # fmt: skip
 
     # Sine tests ----------------------------------------------------------------------------
@@ -221,20 +292,87 @@ class Simulator:
         StrokeError
             If the amplitude exceeds the usable stroke.
         SimulationError
-            If the integrator fails or the peaks do not settle within ``max_cycles``.
+            If the integration fails or the peaks do not settle within ``max_cycles``.
         """
+        run = self._sine_run(params, frequency, peak_velocity)
+        if self._compiled:
+            return self._compiled_sines(params, [run])[0]
+        return self._sundials_sine(params, run)
+
+    def run_plan(self, params: ParameterSet, plan: TestPlan, progress=None) -> list[PlanRun]:
+        """Every run of a plan; runs beyond the stroke are returned as skipped with the reason."""
+        within, skipped = [], {}
+        for index, run in enumerate(plan.runs):
+            try:
+                self._sine_run(params, run.frequency, run.peak_velocity)
+                within.append(index)
+            except StrokeError as exc:
+                skipped[index] = f"skipped: {exc.message}"
+        if self._compiled:  # all at once, shared out on threads
+            simulated = dict(zip(within, self._compiled_sines(
+                params, [plan.runs[i] for i in within]), strict=True))  # fmt: skip
+        else:
+            simulated = {}
+        results = []
+        for index, run in enumerate(plan.runs):
+            if index in skipped:
+                results.append(PlanRun(run, None, skipped[index]))
+            else:
+                result = simulated.get(index) or self._sundials_sine(params, run)
+                results.append(PlanRun(run, result, "ok"))
+            if progress is not None:
+                progress(index + 1, len(plan.runs), run, results[-1].status)
+        return results
+
+    def _sine_run(self, params: ParameterSet, frequency: float, peak_velocity: float) -> SineRun:
+        """The checked sine test: positive frequency and velocity, amplitude within stroke."""
         run = SineRun(float(frequency), float(peak_velocity))
         if not (run.frequency > 0 and run.peak_velocity > 0):
             raise ConfigError(f"frequency and peak velocity must be positive ({run.name})")
-        a = run.amplitude
-        self.check_stroke(params, -a, a, f"sine test {run.name}")
+        self.check_stroke(params, -run.amplitude, run.amplitude, f"sine test {run.name}")
+        return run
+
+    def _cycle_grid(self, run: SineRun):
+        """Normalised time τ, displacement and velocity on the output grid of one cycle."""
+        tau = np.arange(0, self.settings.points_per_cycle + 1) / self.settings.points_per_cycle
+        x = run.amplitude * np.sin(2 * np.pi * tau)
+        v = 2 * np.pi * run.frequency * run.amplitude * np.cos(2 * np.pi * tau)
+        return tau, x, v
+
+    def _compiled_sines(self, params: ParameterSet, runs: list[SineRun]) -> list[SimulationResult]:
+        """Sine tests (checked) to steady state through :class:`fdident.sine_map.SineMap`."""
+        s, p = self.settings, params.vector()
+        start = np.tile(self.model.initial_state(params)[:, None], len(runs))
+        out = self._sine_map.run([r.amplitude for r in runs], [r.frequency for r in runs],
+                                 start, p, s.points_per_cycle, s.max_cycles,
+                                 s.steady_tolerance)  # fmt: skip
+        results = []
+        for k, run in enumerate(runs):
+            if not out.residual[k] <= RADAU_TOLERANCE:
+                raise SimulationError(
+                    f"integration failed in {run.name}: a Radau element did not converge in "
+                    f"cycle {out.cycles[k]} (residual {out.residual[k]:.2g})"
+                )
+            if not out.change[k] < s.steady_tolerance:
+                raise SimulationError(
+                    f"{run.name} did not settle within {s.max_cycles} cycles "
+                    f"(peak change {out.change[k]:.2f} N)"
+                )
+            tau, x, v = self._cycle_grid(run)
+            states = out.states[k]
+            y = self.model.evaluate_outputs(states, x, v, p)
+            time = (out.cycles[k] - 1 + tau) / run.frequency
+            results.append(self._result(time, x, v, y, states[:, -1], frequency=run.frequency,
+                                        cycles=int(out.cycles[k]), states=states))  # fmt: skip
+        return results
+
+    def _sundials_sine(self, params: ParameterSet, run: SineRun) -> SimulationResult:
+        """A checked sine test to steady state, one CVODES/IDAS call per cycle."""
         s = self.settings
         p = params.vector()
-        integrator_p = [*p, a, run.frequency]
+        integrator_p = [*p, run.amplitude, run.frequency]
         state = self.model.initial_state(params)
-        tau = np.arange(0, s.points_per_cycle + 1) / s.points_per_cycle
-        x = a * np.sin(2 * np.pi * tau)
-        v = 2 * np.pi * run.frequency * a * np.cos(2 * np.pi * tau)
+        tau, x, v = self._cycle_grid(run)
         previous = None
         cycle = 0
         for cycle in range(1, s.max_cycles + 1):  # noqa: B007 (cycle is used after the loop)
@@ -258,19 +396,6 @@ class Simulator:
         return self._result(
             time, x, v, y, state, frequency=run.frequency, cycles=cycle, states=states
         )
-
-    def run_plan(self, params: ParameterSet, plan: TestPlan, progress=None) -> list[PlanRun]:
-        """Every run of a plan; runs beyond the stroke are returned as skipped with the reason."""
-        results = []
-        for index, run in enumerate(plan.runs):
-            try:
-                result = self.run_sine(params, run.frequency, run.peak_velocity)
-                results.append(PlanRun(run, result, "ok"))
-            except StrokeError as exc:
-                results.append(PlanRun(run, None, f"skipped: {exc.message}"))
-            if progress is not None:
-                progress(index + 1, len(plan.runs), run, results[-1].status)
-        return results
 
     # Measured inputs -----------------------------------------------------------------------
 
@@ -302,12 +427,34 @@ class Simulator:
         p = params.vector()
         inputs = np.vstack([0.5 * (x[1:] + x[:-1]), np.diff(x) / dt, dt])
         state = self.model.initial_state(params) if initial_state is None else initial_state
-        if frequency is not None:
-            state = self._preroll(state, inputs, time, frequency, p)
-        states = np.hstack([state[:, None], self._integrate_samples(state, inputs, p)])
+        if self._compiled:
+            states = self._compiled_record(state, inputs, time, frequency, p)
+        else:
+            if frequency is not None:
+                state = self._preroll(state, inputs, time, frequency, p)
+            states = np.hstack([state[:, None], self._integrate_samples(state, inputs, p)])
         v = np.gradient(x, time)
         y = self.model.evaluate_outputs(states, x, v, p)
         return self._result(time, x, v, y, states[:, -1], frequency=frequency, states=states)
+
+    def _compiled_record(self, state, inputs, time, frequency, p) -> np.ndarray:
+        """States at every sample: pre-roll and record in C (``compiled.SampleMap``)."""
+        s = self.settings
+        n_cycle = 0 if frequency is None else cycle_samples(time, frequency)
+        sample_map = self._sample_map(float(np.median(inputs[2])))
+        out = sample_map.run(state, inputs, p, n_cycle, s.max_cycles, s.steady_tolerance)
+        if not out.preroll_residual <= RADAU_TOLERANCE:
+            raise SimulationError(f"integration failed in the pre-roll: a Radau element did not "
+                                  f"converge (residual {out.preroll_residual:.2g})")  # fmt: skip
+        if not out.change < s.steady_tolerance:
+            raise SimulationError(f"pre-roll did not settle within {s.max_cycles} cycles")
+        worst = int(np.argmax(np.where(np.isnan(out.residual), np.inf, out.residual)))
+        if not out.residual[worst] <= RADAU_TOLERANCE:
+            raise SimulationError(
+                f"integration failed at sample {worst}: a Radau element did not converge "
+                f"(residual {out.residual[worst]:.2g})"
+            )
+        return np.hstack([out.start[:, None], out.states])
 
     def _integrate_samples(self, state, inputs, p) -> np.ndarray:
         """States after each sample interval, (n_states, n_intervals)."""
@@ -328,8 +475,7 @@ class Simulator:
         return out
 
     def _preroll(self, state, inputs, time, frequency, p) -> np.ndarray:
-        period = time[0] + 1.0 / frequency
-        n_cycle = max(int(np.searchsorted(time, period)), 2)
+        n_cycle = cycle_samples(time, frequency)
         cycle_inputs = inputs[:, :n_cycle]
         previous = None
         for _ in range(self.settings.max_cycles):

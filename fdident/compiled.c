@@ -1,0 +1,238 @@
+/* Rig tests in C: sine tests to periodic steady state, and measured inputs with pre-roll.
+ *
+ * Appended by fdident.compiled to the element solver of the fit's sample map
+ * (fdident/identify/radau_map.c: Work, eval_g, eval_gj, lu_factor, lu_solve, solve_element,
+ * TOL_G) and to the CasADi-generated C of
+ *   radau_g, radau_gj, radau_gp  one Radau IIA element G(X; x_in, u, p, h), where u is
+ *                                (amplitude [m], frequency [Hz], tau0 [-]) for a sine test
+ *                                (SINE_INPUT defined) or the fit's sample input
+ *                                (x_mid [m], v [m/s], dt [s]),
+ *   rig_force (state, x, v, p) -> force [N] (Eq. 21),
+ * with #defines NX, NS = 2 NX, NF 0 and NE (elements per output or sample interval).
+ *
+ * Every element is converged to max|G| <= TOL_G, as in the fit's map; only the way there is
+ * faster: a quadratic predictor (the previous element's collocation polynomial, extrapolated
+ * to the new stage times) and Newton steps that keep dG/dX while max|G| falls fast enough.
+ */
+
+/* Newton steps from the guess in X that refresh dG/dX only when max|G| falls by less than
+ * REFRESH per step. If MAX_STEPS do not reach max|G| <= TOL_G, the fit's solver
+ * (solve_element: damped Newton, restarts, sub-elements) starts again from the guess: the root
+ * returned satisfies the same test whichever path found it. */
+#define REFRESH 0.25
+#define MAX_STEPS 8
+static double fast_element(Work *wk, double *X, const double *xin, double h, int *iterations,
+                           int *restarts) {
+  double guess[NS], g[NS], J[NS * NS];
+  int piv[NS];
+  memcpy(guess, X, sizeof guess);
+  eval_gj(wk, X, xin, h, g, J);
+  double r = max_abs(g, NS), r_previous = INFINITY;
+  for (int it = 0; it < MAX_STEPS && r > TOL_G && r < INFINITY; ++it) {
+    int refresh = it == 0 || r > REFRESH * r_previous;
+    if (it > 0 && refresh) eval_gj(wk, X, xin, h, g, J);
+    if (refresh && !lu_factor(J, piv)) break;
+    r_previous = r;
+    lu_solve(J, piv, g);
+    for (int i = 0; i < NS; ++i) X[i] -= g[i];
+    ++*iterations;
+    eval_g(wk, X, xin, h, g);
+    r = max_abs(g, NS);
+  }
+  if (r <= TOL_G) return r;
+  memcpy(X, guess, sizeof guess);
+  return solve_element(wk, X, xin, h, 0, iterations, restarts);
+}
+
+/* One element from x (replaced by its end state). inc holds the previous element's stage
+ * increments X_i - x_in (zero at a start); its quadratic through (0, 1/3, 1), evaluated at
+ * 4/3 and 2, is the first guess. Returns the element's residual. */
+static double step(Work *wk, double *x, double *inc, double h, int *iterations, int *restarts) {
+  double X[NS];
+  for (int j = 0; j < NX; ++j) {
+#ifdef SINE_INPUT
+    X[j] = x[j] + inc[NX + j] - 2.0 * inc[j];
+    X[NX + j] = x[j] + 4.0 * inc[NX + j] - 9.0 * inc[j];
+#else /* the input jumps from sample to sample: the last increments are the better guess */
+    X[j] = x[j] + inc[j];
+    X[NX + j] = x[j] + inc[NX + j];
+#endif
+  }
+  double r = fast_element(wk, X, x, h, iterations, restarts);
+  for (int j = 0; j < NS; ++j) inc[j] = X[j] - x[j % NX];
+  memcpy(x, X + NX, NX * sizeof(double));
+  return r;
+}
+
+/* An element of length h from tau0 (written to *tau if tau is not NULL: the sine input's
+ * element start) that, if it does not converge, is replaced by two of half the length,
+ * recursively up to MAX_REFINE times: where the step is too long for a root to exist (a valve
+ * law's fold), the discretisation is refined there instead of failing. stats[2] counts the
+ * elements refined. Returns the largest residual of the elements finally taken. */
+#define MAX_REFINE 6
+static double refined_step(Work *wk, double *x, double *inc, double tau0, double h,
+                           double *tau, int depth, int *iterations, int *restarts,
+                           long long *refined) {
+  double x_in[NX];
+  memcpy(x_in, x, sizeof x_in);
+  if (tau) *tau = tau0;
+  double r = step(wk, x, inc, h, iterations, restarts);
+  if (r <= TOL_G || depth >= MAX_REFINE) return r;
+  ++*refined;
+  memcpy(x, x_in, sizeof x_in);
+  memset(inc, 0, NS * sizeof(double)); /* the predictor assumes equal elements */
+  double a = refined_step(wk, x, inc, tau0, 0.5 * h, tau, depth + 1, iterations, restarts,
+                          refined);
+  double b = refined_step(wk, x, inc, tau0 + 0.5 * h, 0.5 * h, tau, depth + 1, iterations,
+                          restarts, refined);
+  memset(inc, 0, NS * sizeof(double));
+  return (a > b || isnan(a)) ? a : b;
+}
+
+static double force_at(Work *wk, const double *state, double x, double v) {
+  double force;
+  const casadi_real *arg[4] = {state, &x, &v, wk->p};
+  casadi_real *res[1] = {&force};
+  rig_force(arg, res, wk->iw, wk->w, 0);
+  return force;
+}
+
+static int work_alloc(Work *wk, const double *p) {
+  casadi_int sz_arg, sz_res, sz_iw, sz_w, n_iw = 0, n_w = 0;
+  radau_g_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  n_iw = sz_iw > n_iw ? sz_iw : n_iw, n_w = sz_w > n_w ? sz_w : n_w;
+  radau_gj_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  n_iw = sz_iw > n_iw ? sz_iw : n_iw, n_w = sz_w > n_w ? sz_w : n_w;
+  rig_force_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  n_iw = sz_iw > n_iw ? sz_iw : n_iw, n_w = sz_w > n_w ? sz_w : n_w;
+  wk->iw = (casadi_int *)malloc((n_iw + 1) * sizeof(casadi_int));
+  wk->w = (casadi_real *)malloc((n_w + 1) * sizeof(casadi_real));
+  wk->p = p;
+  if (wk->iw && wk->w) return 1;
+  free(wk->iw), free(wk->w);
+  return 0;
+}
+
+/* Settled: both peaks changed by less than `steady` [N]; *change gets the larger change. */
+static int settled(const double *peaks, const double *previous, double steady, double *change) {
+  double a = fabs(peaks[0] - previous[0]), b = fabs(peaks[1] - previous[1]);
+  *change = a > b ? a : b;
+  return a < steady && b < steady;
+}
+
+#ifdef SINE_INPUT
+/* n_runs sine tests; run k has amplitude amp[k] [m] and frequency freq[k] [Hz] and starts at
+ * x0[NX k]. Cycles of `points` output intervals of NE elements each are repeated until both
+ * force peaks on the output grid change by less than `steady` [N] from one cycle to the next
+ * (as Simulator.run_sine with CVODES), or max_cycles. Writes per run the states of the last
+ * cycle on its grid (out[(points + 1) NX k ...], start included), the cycles simulated, the
+ * last peak change [N] and the largest element residual. stats[0] += Newton steps, stats[1]
+ * += restarts, stats[2] += refined elements. Returns 0, or -1 if out of memory. */
+int sine_runs(int n_runs, const double *amp, const double *freq, const double *x0,
+              const double *p, int points, int max_cycles, double steady, double *out,
+              int *cycles, double *change, double *residual, long long *stats) {
+  Work wk;
+  if (!work_alloc(&wk, p)) return -1;
+  const double h = 1.0 / ((double)points * NE); /* element length [cycles] */
+  const double two_pi = 6.283185307179586;
+  int iterations = 0, restarts = 0;
+  long long refined = 0;
+  for (int k = 0; k < n_runs; ++k) {
+    double *grid = out + (size_t)(points + 1) * NX * k;
+    double x[NX], inc[NS], u[3] = {amp[k], freq[k], 0.0};
+    double previous[2] = {0.0, 0.0}, worst = 0.0;
+    wk.u = u;
+    memcpy(x, x0 + NX * k, sizeof x);
+    memset(inc, 0, sizeof inc);
+    change[k] = INFINITY;
+    int cycle = 0;
+    while (cycle < max_cycles) {
+      ++cycle;
+      double peaks[2] = {-INFINITY, INFINITY};
+      memcpy(grid, x, sizeof x);
+      for (int i = 0; i <= points; ++i) {
+        for (int e = 0; i > 0 && e < NE; ++e) {
+          double r = refined_step(&wk, x, inc, ((double)(i - 1) * NE + e) * h, h, &u[2], 0,
+                                  &iterations, &restarts, &refined);
+          if (!(r <= worst)) worst = r; /* a NaN residual sticks */
+        }
+        memcpy(grid + NX * i, x, sizeof x);
+        double phase = two_pi * (double)i / points;
+        double force = force_at(&wk, x, amp[k] * sin(phase),
+                                two_pi * freq[k] * amp[k] * cos(phase));
+        if (force > peaks[0]) peaks[0] = force;
+        if (force < peaks[1]) peaks[1] = force;
+      }
+      if (cycle > 1 && settled(peaks, previous, steady, &change[k])) break;
+      if (!(worst <= TOL_G)) break; /* not converged: stop and report it */
+      previous[0] = peaks[0], previous[1] = peaks[1];
+    }
+    cycles[k] = cycle;
+    residual[k] = worst;
+  }
+  stats[0] += iterations;
+  stats[1] += restarts;
+  stats[2] += refined;
+  free(wk.iw), free(wk.w);
+  return 0;
+}
+#else
+/* One measured record of n_samples sample inputs u[3 s ...] = (x_mid, v, dt), from x0. If
+ * n_cycle > 0, its first n_cycle samples are first repeated from x0 until both force peaks
+ * (after each sample, at its x_mid and v) change by less than `steady` [N] from one repetition
+ * to the next, or max_cycles (the periodic pre-roll of Simulator.run_measured). Writes the
+ * record's start state (start, NX), the states after each sample (NX per sample), the residual per sample, the pre-roll repetitions,
+ * their last peak change [N] (INFINITY if it did not settle, 0 without pre-roll) and their
+ * largest residual. stats as sine_runs. Returns 0, or -1 if out of memory. */
+int measured_run(int n_samples, int n_cycle, const double *x0, const double *u, const double *p,
+                 int max_cycles, double steady, double *start, double *states, double *residual,
+                 int *cycles,
+                 double *change, double *preroll_residual, long long *stats) {
+  Work wk;
+  if (!work_alloc(&wk, p)) return -1;
+  const double h = 1.0 / NE;
+  int iterations = 0, restarts = 0;
+  long long refined = 0;
+  double x[NX], inc[NS], previous[2] = {0.0, 0.0};
+  memcpy(x, x0, sizeof x);
+  memset(inc, 0, sizeof inc);
+  *cycles = 0;
+  *change = n_cycle > 0 ? INFINITY : 0.0;
+  *preroll_residual = 0.0;
+  while (n_cycle > 0 && *cycles < max_cycles) {
+    double peaks[2] = {-INFINITY, INFINITY}, worst = 0.0;
+    ++*cycles;
+    for (int s = 0; s < n_cycle; ++s) {
+      wk.u = u + 3 * s;
+      for (int e = 0; e < NE; ++e) {
+        double r = refined_step(&wk, x, inc, 0.0, h, NULL, 0, &iterations, &restarts, &refined);
+        if (!(r <= worst)) worst = r;
+      }
+      double force = force_at(&wk, x, wk.u[0], wk.u[1]);
+      if (force > peaks[0]) peaks[0] = force;
+      if (force < peaks[1]) peaks[1] = force;
+    }
+    *preroll_residual = worst;
+    if (!(worst <= TOL_G)) break;
+    if (*cycles > 1 && settled(peaks, previous, steady, change)) break;
+    previous[0] = peaks[0], previous[1] = peaks[1];
+  }
+  memcpy(start, x, sizeof x);
+  if (!(*preroll_residual <= TOL_G)) n_samples = 0; /* reported, nothing more to do */
+  for (int s = 0; s < n_samples; ++s) {
+    double worst = 0.0;
+    wk.u = u + 3 * s;
+    for (int e = 0; e < NE; ++e) {
+      double r = refined_step(&wk, x, inc, 0.0, h, NULL, 0, &iterations, &restarts, &refined);
+      if (!(r <= worst)) worst = r;
+    }
+    memcpy(states + NX * s, x, sizeof x);
+    residual[s] = worst;
+  }
+  stats[0] += iterations;
+  stats[1] += restarts;
+  stats[2] += refined;
+  free(wk.iw), free(wk.w);
+  return 0;
+}
+#endif

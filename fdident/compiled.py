@@ -1,0 +1,249 @@
+"""Rig tests in compiled C with the fit's converged Radau IIA element.
+
+Two simulations, each compiled once per model and cached
+(:func:`fdident.identify.compile.shared_library`), with its whole loop in C (``compiled.c``):
+
+- :class:`SampleMap`, a measured record with its periodic pre-roll, through the fit's own
+  sample map: the element equations of :class:`fdident.identify.radau.RadauMap` (velocity held
+  over each sample interval, x at the interval's midpoint), ``elements`` per sample;
+- :class:`SineMap`, sine tests x(t) = a·sin(2πft) to periodic steady state, in normalised time
+  τ = f·t, ``elements`` per output interval, with the analytic displacement and velocity at
+  the stage times τ₀ + c_i·h (c = 1/3, 1). As in the fit's map the balances are collocated in
+  conservation form; with a moving piston the stored volume also changes through x:
+
+      G_i = M⁻¹·(Q(X_i, x_i) − Q(x_in, x₀) − (h/f)·Σ_j a_ij·[b(X_j, x_j, v_j) + ∂Q/∂x·v_j]),
+
+  (Q = ``DamperModel.storage``, b = ``DamperModel.flux``, M = ∂Q/∂X at x_in), the collocated
+  form of d/dt Q(X, x(t)) = M·Ẋ + ∂Q/∂x·ẋ, which is the model's ODE M·Ẋ = b.
+
+Every element is solved to max|G| ≤ 1e-10 [MPa, cm³], the fit's test (``radau_map.c``); the
+C only gets there faster (a quadratic predictor, Newton steps that keep ∂G/∂X while the
+residual falls fast) and falls back to the fit's damped, restarted Newton. A run whose element
+did not converge reports its residual, and :class:`fdident.simulate.Simulator` raises on it.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from importlib.resources import files
+from types import SimpleNamespace
+
+import casadi as ca
+import numpy as np
+
+from fdident.identify.compile import shared_library
+from fdident.identify.radau import RADAU_A, RadauMap
+from fdident.model.damper import DamperModel
+
+#: Radau IIA, 2 stages: stage times within an element.
+RADAU_C = (1.0 / 3.0, 1.0)
+
+_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
+_INT_P = ctypes.POINTER(ctypes.c_int)
+_LONG_P = ctypes.POINTER(ctypes.c_longlong)
+
+
+def _pointer(array: np.ndarray):
+    return array.ctypes.data_as(_DOUBLE_P)
+
+
+class _Compiled:
+    """Builds and loads the library of one element (``_element_functions``) and the driver."""
+
+    name = ""
+    defines = ""
+
+    def __init__(self, model: DamperModel, elements: int, threads: int = 1):
+        self.model = model
+        self.n_x = model.n_states
+        self.elements = int(elements)
+        self.threads = max(1, int(threads))
+        self._lib = ctypes.CDLL(str(shared_library(self.name, self._source())))
+        self.stats = {"newton_iterations": 0, "restarts": 0, "refined_elements": 0}
+
+    def _element_functions(self) -> list[ca.Function]:
+        raise NotImplementedError
+
+    def _source(self) -> str:
+        m = self.model
+        generator = ca.CodeGenerator(f"{self.name}.c", {"with_header": False})
+        force_args = [m.state, m.displacement, m.velocity, m.p]
+        for function in [*self._element_functions(),
+                         ca.Function("rig_force", force_args, [m.force(*force_args)])]:  # fmt: skip
+            generator.add(function)
+        defines = (f"#define NX {self.n_x}\n#define NS {2 * self.n_x}\n#define NF 0\n"
+                   f"#define NE {self.elements}\n{self.defines}")  # fmt: skip
+        element_solver = files("fdident.identify").joinpath("radau_map.c").read_text()
+        driver = files("fdident").joinpath("compiled.c").read_text()
+        return "\n".join([generator.dump(), defines, element_solver, driver])
+
+    def _count(self, stats: np.ndarray) -> None:
+        self.stats["newton_iterations"] += int(stats[0])
+        self.stats["restarts"] += int(stats[1])
+        self.stats["refined_elements"] += int(stats[2])
+
+
+@dataclass
+class MeasuredRun:
+    """Result of :meth:`SampleMap.run`."""
+
+    start: np.ndarray  # (n_states,) start of the record, after the pre-roll (scaled)
+    states: np.ndarray  # (n_states, n_samples) after each sample interval (scaled)
+    residual: np.ndarray  # (n_samples,) largest element residual per sample [MPa, cm³]
+    cycles: int  # pre-roll repetitions of the first cycle
+    change: float  # peak change over the last pre-roll repetition [N]
+    preroll_residual: float  # largest element residual of the pre-roll [MPa, cm³]
+
+
+class SampleMap(_Compiled):
+    """A measured record through the fit's sample map (``elements`` per sample interval)."""
+
+    name = "sample_run"
+
+    def _element_functions(self) -> list[ca.Function]:
+        # The fit's element equations themselves (no sensitivities: no free parameters).
+        fit_map = SimpleNamespace(model=self.model, n_x=self.n_x, free_index=[])
+        return RadauMap._element_functions(fit_map)
+
+    def run(self, x0: np.ndarray, inputs: np.ndarray, p, n_cycle: int = 0,
+            max_cycles: int = 1, steady_tolerance: float = 0.5) -> MeasuredRun:  # fmt: skip
+        """Integrate one record from ``x0`` (n_states,).
+
+        Parameters
+        ----------
+        inputs
+            (3, n_samples) sample inputs (x_mid [m], v [m/s], dt [s]).
+        p
+            Full model parameter vector.
+        n_cycle, max_cycles, steady_tolerance
+            Pre-roll: the first ``n_cycle`` samples (0: none) are repeated from ``x0``, at most
+            ``max_cycles`` times, until both force peaks change by less than
+            ``steady_tolerance`` [N] from one repetition to the next.
+        """
+        x0 = np.ascontiguousarray(x0, dtype=float).ravel()
+        u = np.ascontiguousarray(np.asarray(inputs, dtype=float).T)  # (samples, 3)
+        p = np.ascontiguousarray(np.asarray(p, dtype=float).ravel())
+        n = u.shape[0]
+        start, states, residual = np.empty(self.n_x), np.empty((n, self.n_x)), np.empty(n)
+        cycles, change, preroll = ctypes.c_int(0), ctypes.c_double(0), ctypes.c_double(0)
+        stats = np.zeros(3, dtype=np.int64)
+        status = self._lib.measured_run(
+            ctypes.c_int(n), ctypes.c_int(n_cycle), _pointer(x0), _pointer(u), _pointer(p),
+            ctypes.c_int(max_cycles), ctypes.c_double(steady_tolerance), _pointer(start),
+            _pointer(states),
+            _pointer(residual), ctypes.byref(cycles), ctypes.byref(change),
+            ctypes.byref(preroll), stats.ctypes.data_as(_LONG_P),
+        )  # fmt: skip
+        if status != 0:
+            raise MemoryError("the measured-input simulation could not allocate its work space")
+        self._count(stats)
+        return MeasuredRun(start, states.T, residual, cycles.value, change.value, preroll.value)
+
+
+@dataclass
+class SineRuns:
+    """Result of :meth:`SineMap.run` for n runs (N output points per cycle)."""
+
+    states: np.ndarray  # (n, n_states, N + 1) the last cycle, start and end included (scaled)
+    cycles: np.ndarray  # (n,) cycles simulated
+    change: np.ndarray  # (n,) peak change over the last cycle [N]
+    residual: np.ndarray  # (n,) largest element residual [MPa, cm³]
+
+
+class SineMap(_Compiled):
+    """Sine tests to periodic steady state (``elements`` per output interval), on threads."""
+
+    name = "sine_runs"
+    defines = "#define SINE_INPUT\n"
+
+    def _element_functions(self) -> list[ca.Function]:
+        m, n_x = self.model, self.n_x
+        stages, x_in = ca.SX.sym("X", 2 * n_x), ca.SX.sym("x_in", n_x)
+        u, p, h = ca.SX.sym("u", 3), m.p, ca.SX.sym("h")
+        amplitude, frequency, tau0 = u[0], u[1], u[2]
+        omega = 2 * np.pi
+
+        def displacement(tau):  # x [m] and v [m/s] at normalised time τ
+            return amplitude * ca.sin(omega * tau), omega * frequency * amplitude * ca.cos(
+                omega * tau
+            )
+
+        stage = [stages[i * n_x : (i + 1) * n_x] for i in range(2)]
+        q_in = m.storage(x_in, displacement(tau0)[0], p)
+        scale = ca.jacobian(q_in, x_in)
+        stored, rates = [], []
+        dq_dx = ca.jacobian(m.storage(m.state, m.displacement, p), m.displacement)
+        for i in range(2):
+            xi, vi = displacement(tau0 + RADAU_C[i] * h)
+            stored.append(m.storage(stage[i], xi, p))
+            q_x = ca.substitute(dq_dx, ca.vertcat(m.state, m.displacement),
+                                ca.vertcat(stage[i], xi))  # fmt: skip
+            rates.append((m.flux(stage[i], xi, vi, p) + q_x * vi) / frequency)  # per unit τ
+        a = RADAU_A
+        g = ca.vertcat(*[
+            ca.solve(scale, stored[i] - q_in - h * (a[i, 0] * rates[0] + a[i, 1] * rates[1]))
+            for i in range(2)
+        ])  # fmt: skip
+        args = [stages, x_in, u, p, h]
+        return [
+            ca.Function("radau_g", args, [g]),
+            ca.Function("radau_gj", args, [g, ca.densify(ca.jacobian(g, stages))]),
+            ca.Function("radau_gp", args, [ca.DM.zeros(2 * n_x, 0)]),
+        ]
+
+    def run(self, amplitudes, frequencies, x0: np.ndarray, p, points: int, max_cycles: int,
+            steady_tolerance: float) -> SineRuns:  # fmt: skip
+        """Simulate sine tests from ``x0`` (n_states, n) until their peaks settle.
+
+        Parameters
+        ----------
+        amplitudes, frequencies
+            Per run [m], [Hz].
+        x0
+            Start states (scaled), one column per run.
+        p
+            Full model parameter vector.
+        points
+            Output intervals per cycle.
+        max_cycles, steady_tolerance
+            At most this many cycles; settled when both force peaks change less than
+            ``steady_tolerance`` [N] from one cycle to the next.
+        """
+        amp = np.ascontiguousarray(amplitudes, dtype=float).ravel()
+        freq = np.ascontiguousarray(frequencies, dtype=float).ravel()
+        n = amp.size
+        x0 = np.ascontiguousarray(np.asarray(x0, dtype=float).T)  # (n, n_x)
+        p = np.ascontiguousarray(np.asarray(p, dtype=float).ravel())
+        states = np.empty((n, points + 1, self.n_x))
+        cycles = np.zeros(n, dtype=np.intc)
+        change, residual = np.empty(n), np.empty(n)
+        # Interleaved shares: neighbouring runs of a plan cost alike.
+        shares = [np.arange(i, n, self.threads) for i in range(min(self.threads, n))]
+        stats = [np.zeros(3, dtype=np.int64) for _ in shares]
+
+        def share(i):
+            idx = shares[i]
+            out = np.empty((idx.size, points + 1, self.n_x))
+            c = np.zeros(idx.size, dtype=np.intc)
+            d, r = np.empty(idx.size), np.empty(idx.size)
+            a, f, x = (np.ascontiguousarray(v[idx]) for v in (amp, freq, x0))
+            status = self._lib.sine_runs(
+                ctypes.c_int(idx.size), _pointer(a), _pointer(f), _pointer(x), _pointer(p),
+                ctypes.c_int(points), ctypes.c_int(max_cycles),
+                ctypes.c_double(steady_tolerance), _pointer(out), c.ctypes.data_as(_INT_P),
+                _pointer(d), _pointer(r), stats[i].ctypes.data_as(_LONG_P),
+            )  # fmt: skip
+            if status != 0:
+                raise MemoryError("the sine simulation could not allocate its work space")
+            states[idx], cycles[idx], change[idx], residual[idx] = out, c, d, r
+
+        if len(shares) > 1:
+            with ThreadPoolExecutor(len(shares)) as pool:
+                list(pool.map(share, range(len(shares))))
+        elif shares:
+            share(0)
+        for s in stats:
+            self._count(s)
+        return SineRuns(states.transpose(0, 2, 1), cycles.astype(int), change, residual)
