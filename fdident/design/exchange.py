@@ -130,32 +130,50 @@ def exchange(candidates: np.ndarray, n_runs: int, base: np.ndarray,
                           "the limits", location="--runs")  # fmt: skip
     # One common scale: the criteria shift or scale by constants, the choice does not change.
     scale = float(np.mean(np.trace(candidates, axis1=1, axis2=2))) / candidates.shape[1] or 1.0
-    cand, total = candidates / scale, np.asarray(base, dtype=float) / scale
+    cand, held = candidates / scale, np.asarray(base, dtype=float) / scale
+    # Exchange is a local search (the E-criterion, not smooth, has local optima): it starts
+    # from the greedy plans of this criterion and of D, and keeps the better end.
+    starts = [_greedy(cand, held, n_runs, criterion)]
+    if criterion.kind != "D":
+        starts.append(_greedy(cand, held, n_runs, Criterion("D", criterion.weights)))
+    ends = [_improve(cand, held, list(start), criterion) for start in starts]
+    chosen, swaps = min(ends, key=lambda end: criterion.value(held + cand[end[0]].sum(axis=0)))
+    base = np.asarray(base, dtype=float)
+    final = criterion.value(base + candidates[chosen].sum(axis=0))
+    greedy = criterion.value(base + candidates[starts[0]].sum(axis=0))
+    return ExchangeResult(tuple(sorted(chosen)), final, greedy, swaps)
+
+
+def _greedy(cand: np.ndarray, held: np.ndarray, n_runs: int, criterion: Criterion) -> list[int]:
+    """Add the best candidate n_runs times."""
     chosen: list[int] = []
-    for _ in range(n_runs):  # greedy start
+    total = held
+    for _ in range(n_runs):
         values = criterion.values(total[None] + cand)
         values[chosen] = np.inf
         best = int(np.argmin(values))
         chosen.append(best)
         total = total + cand[best]
+    return chosen
+
+
+def _improve(cand: np.ndarray, held: np.ndarray, chosen: list[int],
+             criterion: Criterion) -> tuple[list[int], int]:  # fmt: skip
+    """Make the best single swap while it lowers the criterion; return the plan and swaps."""
+    total = held + cand[chosen].sum(axis=0)
     current = criterion.value(total)
-    greedy_chosen = list(chosen)
-    swaps = 0
-    for swaps in range(MAX_SWAPS + 1):  # noqa: B007 (reported)
-        rest = np.setdiff1d(np.arange(k), chosen)
+    for swaps in range(MAX_SWAPS + 1):
+        rest = np.setdiff1d(np.arange(cand.shape[0]), chosen)
         if rest.size == 0:
-            break
+            return chosen, swaps
         # trial[i, j]: candidate chosen[i] out, rest[j] in
         trial = (total - cand[chosen])[:, None] + cand[rest][None, :]
         values = criterion.values(trial)
         i, j = np.unravel_index(int(np.argmin(values)), values.shape)
         gain = current - values[i, j]
         if not gain > IMPROVEMENT * (1.0 if criterion.kind == "D" else abs(current)):
-            break
+            return chosen, swaps
         total = total - cand[chosen[i]] + cand[rest[j]]
         chosen[i] = int(rest[j])
         current = float(values[i, j])
-    base = np.asarray(base, dtype=float)
-    final = criterion.value(base + candidates[chosen].sum(axis=0))
-    greedy = criterion.value(base + candidates[greedy_chosen].sum(axis=0))
-    return ExchangeResult(tuple(sorted(chosen)), final, greedy, swaps)
+    raise RuntimeError(f"the exchange did not settle within {MAX_SWAPS} swaps")
