@@ -133,6 +133,7 @@ def design_inputs(args):
     from fdident.design.candidates import parse_quantity
     from fdident.identify.solve import FitSettings
     from fdident.model.damper import ModelOptions
+    from fdident.parallel import parse_scheduler
     from fdident.parameters import load_parameters
     from fdident.plan import load_plan
 
@@ -163,6 +164,7 @@ def design_inputs(args):
     rate = None if args.sample_rate is None else parse_quantity(args.sample_rate, "Hz", "Hz",
                                                                  "--sample-rate")  # fmt: skip
     compare = load_plan(args.compare) if args.compare else None
+    args.scheduler = parse_scheduler(args.scheduler)
     return params, free, settings, limits, criterion, noise, rate, compare
 
 

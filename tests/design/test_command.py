@@ -106,11 +106,15 @@ def test_help_describes_the_limits(capsys):
 
 
 @pytest.mark.slow
-def test_candidates_evaluated_on_worker_processes_give_the_same_design(tmp_path):
+def test_candidates_evaluated_on_processes_or_dask_give_the_same_design():
     params = load_parameters(FIG9)
     limits = RigLimits.parse("2,12", "0.1,0.5", "70mm", "8kN", "1.2m/s")
-    runs = [design_tests(params, ["A_CO", "p_max"], 2, limits, Criterion("D", (1.0, 1.0)),
-                         damper_stroke=0.0786, workers=w) for w in (1, 2)]  # fmt: skip
-    assert [t.name for t in runs[0].chosen] == [t.name for t in runs[1].chosen]
-    for a, b in zip(runs[0].candidates, runs[1].candidates, strict=True):
-        np.testing.assert_array_equal(a.information, b.information)
+    runs = [
+        design_tests(params, ["A_CO", "p_max"], 2, limits, Criterion("D", (1.0, 1.0)),
+                     damper_stroke=0.0786, workers=workers, scheduler=scheduler)
+        for workers, scheduler in ((1, None), (2, None), (2, "local"))
+    ]  # fmt: skip
+    for other in runs[1:]:
+        assert [t.name for t in other.chosen] == [t.name for t in runs[0].chosen]
+        for a, b in zip(runs[0].candidates, other.candidates, strict=True):
+            np.testing.assert_array_equal(a.information, b.information)
