@@ -37,6 +37,7 @@ import casadi as ca
 import numpy as np
 
 from fdident.errors import SimulationError
+from fdident.identify import radau
 from fdident.identify.problem import MIN_INTERVAL_SAMPLES
 from fdident.identify.radau import TOLERANCE, RadauMap
 from fdident.identify.scaling import ParameterScaling
@@ -153,11 +154,21 @@ def _tools(options: tuple, free: tuple[str, ...], elements: int):
 
 
 def sine_inputs(frequency: float, amplitude: float, n: int) -> np.ndarray:
-    """Sample inputs (x_mid [m], v [m/s], dt [s]) of one cycle in ``n`` samples, as the fit's
-    (displacement linear between samples)."""
+    """The sample map's inputs (rows named by ``radau.INPUTS``) for one cycle of the sine in
+    ``n`` samples: mid-interval displacement [m], mean velocity over the interval [m/s], the
+    exact velocities at its ends where the map takes them [m/s], and dt [s]."""
     dt = 1.0 / (frequency * n)
-    x = amplitude * np.sin(2 * math.pi * frequency * dt * np.arange(n + 1))
-    return np.vstack([0.5 * (x[1:] + x[:-1]), np.diff(x) / dt, np.full(n, dt)])
+    phase = 2 * math.pi * frequency * dt * np.arange(n + 1)
+    x = amplitude * np.sin(phase)
+    v = 2 * math.pi * frequency * amplitude * np.cos(phase)
+    rows = {"x_mid": 0.5 * (x[1:] + x[:-1]), "v_mean": np.diff(x) / dt, "v_start": v[:-1],
+            "v_end": v[1:], "dt": np.full(n, dt)}  # fmt: skip
+    return np.vstack([rows[name] for name in _INPUT_ROWS])
+
+
+#: The rows the sample map takes, by name (a map holding the mean velocity over each sample
+#: takes three; one interpolating the velocity within the sample also takes its end values).
+_INPUT_ROWS = getattr(radau, "INPUTS", ("x_mid", "v_mean", "dt"))
 
 
 def sine_information(task: SineTask) -> SineInformation:
