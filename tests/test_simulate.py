@@ -1,4 +1,5 @@
-"""Sine and measured-input simulation: steady state, energy, errata, analytic references."""
+"""Sine and measured-input simulation: steady state, energy, errata, analytic references, and
+the compiled Radau simulation against CVODES at tight tolerance (an independent integrator)."""
 
 from __future__ import annotations
 
@@ -8,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fdident.errors import StrokeError
-from fdident.plan import load_plan
+from fdident.errors import ConfigError, SimulationError, StrokeError
+from fdident.plan import SineRun, load_plan
 from fdident.simulate import SimulationSettings, Simulator, peaks_table
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
@@ -139,3 +140,91 @@ def test_measured_input_beyond_stroke_is_refused(fd, tab1):
     t = np.linspace(0, 1, 1001)
     with pytest.raises(StrokeError):
         fd.run_measured(tab1, t, 0.08 * np.sin(2 * math.pi * t))
+
+
+# The compiled Radau simulation (default) against CVODES at rtol 1e-10 / atol 1e-12 -------------
+
+TIGHT = SimulationSettings(integrator="cvodes", rtol=1e-10, atol=1e-12, max_num_steps=10**6)
+
+
+@pytest.fixture(scope="module")
+def tight() -> Simulator:
+    return Simulator(settings=TIGHT)
+
+
+def test_default_simulator_is_compiled_and_cvodes_stays_available(fd, tight):
+    assert fd._compiled
+    assert not tight._compiled
+    with pytest.raises(ConfigError, match="integrator"):
+        SimulationSettings(integrator="lsoda").validate()
+
+
+@pytest.mark.parametrize(("frequency", "velocity"), [(12.0, 0.5), (1.0, 0.15), (15.0, 0.05)])
+def test_compiled_sine_test_matches_tight_cvodes(fd, tight, tab1, frequency, velocity):
+    """Analytic sine at the stage times, 2 elements per output point: within 0.01 N (the
+    plan's worst run, 12 Hz / 0.5 m/s, is 1e-3 N off; 1 element per point is 0.1 N off)."""
+    compiled = fd.run_sine(tab1, frequency, velocity)
+    reference = tight.run_sine(tab1, frequency, velocity)
+    assert compiled.cycles == reference.cycles
+    assert compiled.peak_rebound_force == pytest.approx(reference.peak_rebound_force, abs=0.01)
+    assert compiled.peak_compression_force == pytest.approx(
+        reference.peak_compression_force, abs=0.01
+    )
+    np.testing.assert_allclose(compiled.force, reference.force, atol=0.3)
+
+
+def test_compiled_plan_equals_its_runs_one_by_one(fd, tab3_results, tab1):
+    """run_plan shares the runs out on threads; each result is the run's own."""
+    for entry in tab3_results[::23]:
+        if entry.result is None:
+            continue
+        alone = fd.run_sine(tab1, entry.run.frequency, entry.run.peak_velocity)
+        np.testing.assert_array_equal(alone.force, entry.result.force)
+
+
+def record(run: SineRun, rate: float, cycles: int = 2):
+    t = np.arange(0.0, cycles / run.frequency + 0.5 / rate, 1.0 / rate)
+    return t, run.amplitude * np.sin(2 * math.pi * run.frequency * t)
+
+
+@pytest.mark.parametrize("run", [SineRun(14.0, 0.5), SineRun(4.0, 0.25)], ids=str)
+def test_compiled_measured_input_matches_tight_cvodes_on_peaks(fd, tight, tab1, run):
+    """1 kHz record with its periodic pre-roll, 3 elements per sample: peaks within 0.5 N of
+    CVODES 1e-10 (Tab. 3 plan: worst 0.36 N at 14 Hz / 0.5 m/s; 2 elements gave 0.70 N)."""
+    t, x = record(run, 1000.0, cycles=1)
+    compiled = fd.run_measured(tab1, t, x, frequency=run.frequency)
+    reference = tight.run_measured(tab1, t, x, frequency=run.frequency)
+    assert compiled.peak_rebound_force == pytest.approx(reference.peak_rebound_force, abs=0.5)
+    assert compiled.peak_compression_force == pytest.approx(
+        reference.peak_compression_force, abs=0.5
+    )
+    scale = np.max(np.abs(reference.force))
+    assert np.max(np.abs(compiled.force - reference.force)) < 0.005 * scale
+
+
+def test_measured_input_elements_follow_the_sampling_rate(fd):
+    """Elements of at most 1/3 ms: 3 per sample at 1 kHz, 2 at 2 kHz, 1 at 3 kHz and above."""
+    assert [fd._sample_map(1.0 / rate).elements for rate in (1000, 2000, 3000, 10000)] == [
+        3, 2, 1, 1,
+    ]  # fmt: skip
+
+
+def test_element_without_a_root_is_refined_not_failed(tab1):
+    """With Eq. 13 as printed, 2 Hz / 0.5 m/s has output steps over which no Radau root exists
+    (the fit's Newton fails there); the compiled run halves those steps and agrees with CVODES."""
+    compiled_sim = Simulator({"fd_opening": "printed"})
+    compiled = compiled_sim.run_sine(tab1, 2.0, 0.5)
+    reference = Simulator({"fd_opening": "printed"}, TIGHT).run_sine(tab1, 2.0, 0.5)
+    assert compiled_sim._sine_map.stats["refined_elements"] > 0
+    assert compiled.peak_rebound_force == pytest.approx(reference.peak_rebound_force, abs=0.05)
+    assert compiled.peak_compression_force == pytest.approx(
+        reference.peak_compression_force, abs=0.05
+    )
+
+
+def test_non_converging_measured_input_raises(fd, tab1):
+    t = np.linspace(0.0, 0.1, 101)
+    x = 0.01 * np.sin(2 * math.pi * 10 * t)
+    x[50] = np.nan  # a NaN velocity: no element converges from there on
+    with pytest.raises(SimulationError, match="did not converge"):
+        fd.run_measured(tab1, t, x)
