@@ -195,6 +195,15 @@ def test_a_well_determined_parameter_agrees_with_wald_and_covers_the_truth(tab1,
     assert abs(moved) > 0.9 and np.sign(moved) == np.sign(result.correlation[0, 1])
 
 
+def test_a_single_free_parameter_is_profiled_with_the_offsets_alone(tab1, closed_valve):
+    """Nothing else to re-fit: each point is the cost with every run's offset at its optimum."""
+    result = fit(closed_valve[1], tab1.replace(A_BVO=tab1["A_BVO"] * 0.7), ["A_BVO"])
+    (profile,) = profile_likelihood(closed_valve[1], result, ["A_BVO"])
+    low, high = profile.interval()
+    assert profile.verdict == "identifiable" and profile.agrees_with_wald(0.2)
+    assert low < tab1["A_BVO"] < high
+
+
 def test_cli_profile_with_a_process_pool_matches_the_serial_api(
     closed_valve, closed_start, closed_fit, tmp_path
 ):
