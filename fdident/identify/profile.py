@@ -22,12 +22,13 @@ that is not finite), then each step is sized so that √Δ(2·NLL) grows by abou
 computed. The interval end is interpolated linearly in √Δ(2·NLL) (exact for a parabola).
 
 Verdicts: *identifiable* when both sides cross the threshold; *structurally
-non-identifiable* when neither does and Δ(2·NLL) stays below ``FLAT_TOLERANCE`` everywhere
-(the likelihood does not depend on P at all within its bounds); *practically
-non-identifiable* otherwise (at least one side stays below the threshold up to the bound or
-the end of the explored range). The two sides of every parameter are independent tasks for
-:func:`fdident.parallel.run_tasks`: serially, on a process pool or on Dask, with identical
-results.
+non-identifiable* when neither does, both reach the parameter's bounds and Δ(2·NLL) stays
+below ``FLAT_TOLERANCE`` everywhere (the likelihood does not depend on P at all within its
+bounds); *practically non-identifiable* when a side stays below the threshold up to the
+bound but the profile is not flat; *not determined* when a side that did not cross ended
+otherwise (``max_points`` reached, or a point could not be computed). The two sides of
+every parameter are independent tasks for :func:`fdident.parallel.run_tasks`: serially, on a
+process pool or on Dask, with identical results.
 """
 
 from __future__ import annotations
@@ -318,11 +319,14 @@ class Profile:
 
     @property
     def verdict(self) -> str:
+        """One of :data:`VERDICTS`. A side that stays below the threshold must have reached
+        the parameter's bound to count as non-identifiable; one that failed or ran out of
+        points leaves the verdict "not determined"."""
         crossed = [self.end_u(side) is not None for side in SIDES]
         if all(crossed):
             return "identifiable"
-        failed = [self.sides[s].end == "failed" for s in SIDES]
-        if any(f and not c for f, c in zip(failed, crossed, strict=True)):
+        open_ended = [self.sides[s].end not in ("bound", "at bound") for s in SIDES]
+        if any(o and not c for o, c in zip(open_ended, crossed, strict=True)):
             return "not determined"
         if not any(crossed) and self.flat():
             return "structurally non-identifiable"

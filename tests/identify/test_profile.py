@@ -226,7 +226,7 @@ def test_cli_profile_with_a_process_pool_matches_the_serial_api(
     assert "| p_max | MPa |" in report and "none (range)" in report
     summary = pd.read_csv(out / "profile_summary.csv").set_index("parameter")
     assert summary.loc["p_max", "lower_end"] == "range"  # 2 points do not reach 1e-3 MPa
-    assert summary.loc["p_max", "verdict"] == "structurally non-identifiable"
+    assert summary.loc["p_max", "verdict"] == "not determined"  # flat, but bounds not reached
 
 
 def test_fit_report_suggests_a_profile_for_the_intervals_it_distrusts(closed_fit):
