@@ -40,6 +40,17 @@ from fdident.model.damper import DamperModel
 #: Radau IIA, 2 stages: stage times within an element.
 RADAU_C = (1.0 / 3.0, 1.0)
 
+#: The orifice law's (u² + w²)^(±1/4) by square roots (1 ulp from pow, a third of the cost:
+#: pow was the largest single item in a profile of the element functions).
+FAST_POW = """#include <math.h>
+static inline double rig_pow(double x, double y) {
+  if (y == 0.25) return sqrt(sqrt(x));
+  if (y == -0.75) { double r = sqrt(sqrt(x)); return 1.0 / (r * r * r); }
+  return pow(x, y);
+}
+#define pow(x, y) rig_pow(x, y)
+"""
+
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 _INT_P = ctypes.POINTER(ctypes.c_int)
 _LONG_P = ctypes.POINTER(ctypes.c_longlong)
@@ -77,7 +88,7 @@ class _Compiled:
                    f"#define NE {self.elements}\n{self.defines}")  # fmt: skip
         element_solver = files("fdident.identify").joinpath("radau_map.c").read_text()
         driver = files("fdident").joinpath("compiled.c").read_text()
-        return "\n".join([generator.dump(), defines, element_solver, driver])
+        return "\n".join([FAST_POW, generator.dump(), defines, element_solver, driver])
 
     def _count(self, stats: np.ndarray) -> None:
         self.stats["newton_iterations"] += int(stats[0])
