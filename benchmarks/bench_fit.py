@@ -1,38 +1,58 @@
-"""Wall time of a multiple-shooting fit (fdident) vs the scipy single-shooting peer.
+"""Wall time of fdident's fit vs the scipy single-shooting peers, side by side in one run.
 
-Run (in parts; each part is a few minutes on a shared 2-core machine)::
+Run (in parts; each part is minutes on a shared 2-core machine)::
 
-    .venv/bin/python benchmarks/bench_fit.py --runs 5,25 --skip-peer
-    .venv/bin/python benchmarks/bench_fit.py --runs 5 --peer default --max-peer-seconds 240
-    .venv/bin/python benchmarks/bench_fit.py --runs 75 --samples-per-cycle 100 --skip-peer
-    .venv/bin/python benchmarks/bench_fit.py --runs 75 --skip-peer --cold
+    .venv/bin/python benchmarks/bench_fit.py --runs 5,25 --peer default --max-peer-seconds 240 \
+        --cvodes-runs 5,25 --max-cvodes-seconds 600
+    .venv/bin/python benchmarks/bench_fit.py --runs 74 --skip-peer --cvodes-runs 74
+    .venv/bin/python benchmarks/bench_fit.py --runs "" --skip-peer --skip-cvodes --blind 5
+    .venv/bin/python benchmarks/bench_fit.py --runs "" --skip-peer --skip-cvodes \
+        --rates 1000,2000,10000 --rate-runs 5
 
 Data: synthetic Tab. 3 set (``fdident.synth.synthesize``: the runs within stroke, 2 cycles
 each at 1 kHz, 1 % force noise, default displacement noise 1e-5 m, seed 0) from the Tab. 1
 parameters. Start: 8 free parameters 30 % off (alternately x1.3 / x0.7). A subset of k runs
 is spread evenly over the plan.
 
-- fdident: ``fit(traces, start, free, FitSettings(...))`` (lifted Gauss-Newton multiple
-  shooting, defaults unless ``--samples-per-cycle`` / ``--interval`` / ``--solver``).
-  The Radau step is compiled to C once per model and free set and cached; ``--cold``
-  starts from an empty cache so that the wall time includes the compilation.
-- peer: what a user would otherwise write: ``scipy.optimize.least_squares`` over the log
-  parameters around single-shooting ``solve_ivp`` (LSODA) simulations of each run through the
-  same filtered measured displacement (cubic spline, velocity its derivative), each from rest
-  with a periodic pre-roll of the record's first cycle until the peaks settle (0.5 N), a
-  per-run force offset eliminated analytically (as fdident fits one per run), residuals at
-  the same samples as fdident's. Variants: ``default`` (LSODA rtol 1e-6 / atol 1e-8,
-  least_squares defaults: 2-point finite differences with the default step) and ``tuned``
-  (LSODA rtol 1e-9 / atol 1e-11, ``diff_step=1e-4``, ``x_scale='jac'``).
-- comparison: both costs as a plain sum of squared force residuals Σ(F_model − F_meas)² [N²]
-  over the same samples (fdident's from ``result.fitted_traces``). Caveat: fdident (and the
-  synthetic data) hold the mean velocity of each 1 ms sample interval; the smooth spline input
-  is a slightly different model (at the true parameters, 7 Hz / 0.25 m/s: 15.4 N RMS residual
-  vs fdident's 13.6 N; delaying the spline by dt/2 gave 18.7 N; holding the velocity per sample
-  inside LSODA matched, 13.6 N, but cost 125 s per evaluation of that one run). So the script
-  also prints the peer's SSE at the true parameters, the floor it can reach.
+- fdident: ``fit(traces, start, free, FitSettings())`` (defaults unless ``--samples-per-cycle``
+  / ``--interval`` / ``--solver`` / ``--max-iter``). The Radau step is compiled to C once per
+  model and free set and cached; ``--cold`` starts from an empty cache.
+- CVODES-sensitivity peer (``CvodesSensitivityPeer``), what a CasADi-literate user would
+  write: single shooting of each run with a CasADi ``integrator(..., "cvodes", ...)`` over its
+  samples (time counted in samples, the fit's sample inputs held per sample interval), MX
+  functions built once per run length and ``map``-ed over the runs of that length on 2
+  threads, the θ-Jacobian (fdident's log scaling) from CasADi's derivative of the integrator
+  (its forward sensitivities; ``--sensitivities augmented``: the sensitivity equations
+  integrated with the state), forces at fdident's residual samples, each run's force offset
+  eliminated, ``least_squares(method="trf", x_scale="jac", ftol=xtol=gtol=1e-8)``. Each run
+  starts from the periodic state of its first cycle at the current solve's parameters (CVODES
+  pre-roll until the peaks settle to 0.5 N), re-pinned after each solve with fdident's rule
+  (``--cvodes-start pinned``, default), or pre-rolled at every evaluation, value only
+  (``--cvodes-start preroll``). It solves the same least-squares problem as fdident's trust
+  region, so both can reach the same cost. A tolerance check against a CVODES 1e-10 / 1e-12
+  reference at the true parameters and a finite-difference check of its Jacobian run once.
+- LSODA peer: ``least_squares`` over the log parameters around single-shooting ``solve_ivp``
+  (LSODA) simulations of each run through the same filtered measured displacement (cubic
+  spline, velocity its derivative), each from rest with a periodic pre-roll of the record's
+  first cycle until the peaks settle (0.5 N), a per-run force offset eliminated analytically,
+  residuals at the same samples. Variants: ``default`` (LSODA rtol 1e-6 / atol 1e-8,
+  least_squares defaults: 2-point finite differences) and ``tuned`` (LSODA rtol 1e-9 / atol
+  1e-11, ``diff_step=1e-4``, ``x_scale='jac'``). Its smooth spline input is a slightly
+  different model from the fit's sample inputs, so it also prints its SSE at the true
+  parameters, the floor it can reach.
+- comparison: every cost as a plain sum of squared force residuals Σ(F_model − F_meas)² [N²]
+  over the same samples (fdident's from ``result.fitted_traces``), wall and process (CPU)
+  time, and the wall time at which each method first reached fdident's final SSE +0.1 %.
+- ``--blind N``: N dampers drawn with ``fdident.synth.perturbed(Tab. 1, the 14 valve and FD
+  parameters of bench_blind.py, seed, factor=2)``, readings alternating, ``--blind-runs`` runs
+  each (1 % force noise, 0.01 mm displacement noise, offsets within ±5 N), fitted from Tab. 1
+  with those 14 free by fdident and by the CVODES peer. Success (the same rule for both):
+  converged, and every steady-state peak force of the Tab. 3 runs at >= 0.15 m/s within 2 %
+  of the truth's; the parameters beyond 3 standard errors are counted alongside.
+- ``--rates``: fdident's fit of ``--rate-runs`` runs synthesized at each sampling rate, one
+  subprocess per case: wall and CPU time and peak RSS (``ru_maxrss``).
 
-Timings are noisy (other fits share the 2 cores).
+Timings are noisy (other fits share the 2 cores): compare the ratios within one run.
 """
 
 from __future__ import annotations
@@ -51,6 +71,9 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import least_squares
 
 from fdident.identify import FitSettings, fit
+from fdident.identify.problem import MIN_INTERVAL_SAMPLES
+from fdident.identify.scaling import ParameterScaling
+from fdident.identify.solve import MAX_TRUST_REGION_SOLVES, REPIN_TOLERANCE, RESTART_TOLERANCE
 from fdident.model.damper import DamperModel
 from fdident.parameters import NAMES, SPECS, ParameterSet
 from fdident.plan import load_plan
@@ -100,8 +123,9 @@ def run_fdident(runs, start, true, settings: FitSettings):
     def progress(it, cost, violation, step):
         iterations.append((time.perf_counter(), it, cost, violation))
 
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     result = fit(runs, start, list(FREE), settings, progress=progress)
+    result.cpu_time = time.process_time() - cpu
     iterations = [(t - started, it, cost, viol) for t, it, cost, viol in iterations]
     n_samples = sum(len(r.time) for r in runs)
     L = max(1, int(round(settings.interval * 1000)))
@@ -227,6 +251,510 @@ class SingleShootingPeer:
         return sol, finished, time.perf_counter() - self.started
 
 
+# CVODES-sensitivity peer ------------------------------------------------------------------------
+
+
+def residual_samples(run, interval: float) -> np.ndarray:
+    """fdident's residual samples of a run (``ShootingProblem._layout``, every sample): all
+    after the first shooting interval (max(20, interval / dt) samples, its burn-in)."""
+    dt = float(np.median(np.diff(run.time)))
+    L = max(MIN_INTERVAL_SAMPLES, int(round(interval / dt)))
+    return np.arange(L + 1, len(run.time))
+
+
+def peer_inputs(t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Per sample interval (x_mid, v_mean, v_start, v_end, dt): the fit's sample inputs
+    (``fdident.identify.radau.sample_inputs``: cubic Hermite velocity within a sample) where
+    fdident has them, else the velocity held per sample (v_start = v_end = v_mean)."""
+    try:
+        from fdident.identify.radau import sample_inputs
+    except ImportError:
+        dt = np.diff(t)
+        v = np.diff(x) / dt
+        return np.vstack([0.5 * (x[1:] + x[:-1]), v, v, v, dt])
+    return sample_inputs(t, x)
+
+
+class CvodesSensitivityPeer:
+    """Single shooting of every run with a CasADi CVODES integrator, scipy least squares.
+
+    Per run length (runs of one frequency share it) one ``integrator(..., "cvodes", dae, 0,
+    grid)`` over the samples, u = (x_mid, v_mean, v_start, v_end, dt, k) per sample interval k
+    and time counted in samples (as ``Simulator._sample_integrator``; grid 1..N-1, t0 kept out
+    of it; the velocity within a sample is the fit's, :func:`peer_inputs`), wrapped in MX
+    functions θ, x0, u -> forces at the residual samples (and their θ-Jacobian) and ``map``-ed
+    over the runs of that length on ``threads`` threads. θ is fdident's log scaling of the free
+    parameters. The Jacobian is either CasADi's derivative of the integrator (``casadi``: its
+    forward sensitivities) or the forward-sensitivity equations dS/dt = f_x S + f_p dp/dθ
+    integrated by CVODES with the state (``augmented``). Each run's force offset is eliminated
+    (its mean residual removed, as fdident does). ``start``: ``pinned`` (each run starts from
+    the periodic state of its first cycle at the parameters of the current solve, re-pinned
+    after each solve until it moves < REPIN_TOLERANCE and the cost falls < RESTART_TOLERANCE,
+    fdident's rule) or ``preroll`` (the periodic state at every evaluation, value only: the
+    Jacobian treats the start as fixed).
+    """
+
+    def __init__(self, runs, start: ParameterSet, free, samples, *, rtol, atol, options=None,
+                 input_cutoff=100.0, sensitivities="casadi", threads=2,
+                 start_mode="pinned"):  # fmt: skip
+        self.model = DamperModel(options)
+        self.free, self.start_mode = list(free), start_mode
+        self.scaling = ParameterScaling.build(self.free, start, "log")
+        self.p_start = np.array(start.vector())
+        self.index = [NAMES.index(k) for k in self.free]
+        self.options = {"reltol": rtol, "abstol": atol, "max_num_steps": 50_000, "max_order": 2}
+        self.sensitivities, self.threads = sensitivities, threads
+        self.rest = self.model.initial_state(start)
+        peak = max(float(np.max(np.abs(r.force))) for r in runs)
+        self.force_scale = max(1.0, 0.01 * peak)  # as fdident's default residual scale
+        self.runs, groups = [], {}
+        for k, (run, s) in enumerate(zip(runs, samples, strict=True)):
+            t = np.asarray(run.time)
+            x = filter_displacement(t, np.asarray(run.displacement), input_cutoff)
+            u = np.vstack([peer_inputs(t, x), np.arange(len(t) - 1)])  # + interval start
+            n_cycle = min(max(int(np.searchsorted(t, t[0] + 1.0 / run.frequency)), 2), len(t) - 1)
+            self.runs.append({"u": u, "samples": np.asarray(s), "n_cycle": n_cycle,
+                              "force": np.asarray(run.force)[s]})  # fmt: skip
+            groups.setdefault((len(t), n_cycle, tuple(s)), []).append(k)
+        self.groups = [self._group(key, members) for key, members in groups.items()]
+        self.starts = np.tile(self.rest[:, None], len(self.runs))
+        self.history = []  # (wall [s], process time [s], SSE [N^2]) per residual evaluation
+        self.deadline, self.clock = math.inf, (time.perf_counter(), time.process_time())
+        self.evaluations = self.jacobians = 0
+
+    # Functions, built once per run length ---------------------------------------------------
+
+    def _parameters(self, theta):
+        """The full parameter vector (MX) with the free entries from θ."""
+        values = self.scaling.to_physical([theta[i] for i in range(len(self.free))])
+        free = dict(zip(self.index, values, strict=True))
+        return ca.vertcat(*[free.get(i, float(v)) for i, v in enumerate(self.p_start)])
+
+    def _integrator(self, name, n_intervals, augmented=False):
+        m = self.model
+        u, t = ca.SX.sym("u", 6), ca.SX.sym("t")
+        tau = t - u[5]  # time within the sample interval [samples]
+        v = (
+            u[1] * 6 * tau * (1 - tau)
+            + u[2] * (1 - 4 * tau + 3 * tau**2)
+            + u[3] * (3 * tau**2 - 2 * tau)
+        )  # the fit's velocity within a sample (== u[1] where u[2] = u[3] = u[1])
+        ode = u[4] * m.rhs(m.state, u[0], v, m.p)
+        dae = {"x": m.state, "t": t, "u": u, "p": m.p, "ode": ode}
+        if augmented:  # forward-sensitivity equations with the state: dS/dt = f_x S + f_p P
+            n_f = len(self.free)
+            S, slope = ca.SX.sym("S", m.n_states, n_f), ca.SX.sym("slope", n_f)
+            dS = ca.jacobian(ode, m.state) @ S + ca.jacobian(ode, m.p)[:, self.index] @ ca.diag(
+                slope
+            )
+            dae = {"x": ca.vertcat(m.state, ca.vec(S)), "t": t, "u": u,
+                   "p": ca.vertcat(m.p, slope), "ode": ca.vertcat(ode, ca.vec(dS))}  # fmt: skip
+        grid = np.arange(1, n_intervals + 1, dtype=float)  # t0 = 0 kept out of the grid
+        return ca.integrator(name, "cvodes", dae, 0.0, grid, self.options)
+
+    def _group(self, key, members):
+        n, n_cycle, samples = key
+        m, n_x, n_f = self.model, self.model.n_states, len(self.free)
+        theta, x0 = ca.MX.sym("theta", n_f), ca.MX.sym("x0", n_x)
+        u, u_cycle = ca.MX.sym("u", 6, n - 1), ca.MX.sym("u", 6, n_cycle)
+        p = self._parameters(theta)
+        columns = [s - 1 for s in samples]  # the state after sample interval s - 1
+        integrator = self._integrator(f"peer_run_{n}", n - 1)
+        xf = integrator(x0=x0, p=p, u=u)["xf"]
+        force = m.force.map(len(columns))(xf[:, columns], 0, 0, p).T
+        value = ca.Function("peer_value", [theta, x0, u], [force])
+        if self.sensitivities == "casadi":
+            jac = ca.jacobian(force, theta)
+        else:
+            physical = ca.vertcat(*self.scaling.to_physical([theta[i] for i in range(n_f)]))
+            slope = ca.diag(ca.jacobian(physical, theta))  # dp/dθ of the free parameters
+            aug = self._integrator(f"peer_sens_{n}", n - 1, augmented=True)
+            x0_aug = ca.vertcat(x0, ca.DM.zeros(n_x * n_f))
+            xa = aug(x0=x0_aug, p=ca.vertcat(p, slope), u=u)["xf"][:, columns]
+            xs, sens = ca.MX.sym("x", n_x), ca.MX.sym("S", n_x, n_f)
+            ps, sl = ca.MX.sym("p", m.n_parameters), ca.MX.sym("slope", n_f)
+            f = m.force(xs, 0, 0, ps)
+            df = ca.jacobian(f, xs) @ sens + ca.jacobian(f, ps)[:, self.index] * sl.T
+            per_sample = ca.Function("force_sens", [xs, sens, ps, sl], [df])
+            sens_cols = ca.reshape(xa[n_x:, :], n_x, n_f * len(columns))
+            jac = per_sample.map(len(columns))(xa[:n_x, :], sens_cols, p, slope)
+            jac = ca.reshape(jac, n_f, len(columns)).T
+        jacobian = ca.Function("peer_jacobian", [theta, x0, u], [force, jac])
+        cycle_xf = self._integrator(f"peer_cycle_{n}", n_cycle)(x0=x0, p=p, u=u_cycle)["xf"]
+        cycle = ca.Function("peer_cycle", [theta, x0, u_cycle],
+                            [cycle_xf, m.force.map(n_cycle)(cycle_xf, 0, 0, p)])  # fmt: skip
+        k = len(members)
+        parallel = "thread" if k > 1 and self.threads > 1 else "serial"
+        mapped = {name: f.map(k, parallel, self.threads) for name, f in
+                  (("value", value), ("jacobian", jacobian), ("cycle", cycle))}  # fmt: skip
+        return {"members": members, "n": n, "n_cycle": n_cycle, **mapped}
+
+    # Evaluations ----------------------------------------------------------------------------
+
+    def periodic_starts(self, theta) -> np.ndarray:
+        """Each run's first cycle repeated from rest until both force peaks change by less than
+        STEADY [N] (at most 60 cycles), at θ: the runs' start states (n_x, n_runs)."""
+        starts = np.tile(self.rest[:, None], len(self.runs))
+        for g in self.groups:
+            members = g["members"]
+            x = starts[:, members].copy()
+            u = np.hstack([self.runs[k]["u"][:, : g["n_cycle"]] for k in members])
+            active, previous = np.ones(len(members), bool), None
+            for _ in range(60):
+                states, force = (np.asarray(a) for a in g["cycle"](np.tile(theta[:, None],
+                                 len(members)), x, u))  # fmt: skip
+                ends = states.reshape(len(x), len(members), g["n_cycle"])[:, :, -1]
+                x[:, active] = ends[:, active]
+                force = force.reshape(len(members), g["n_cycle"])
+                peaks = np.stack([force.max(axis=1), force.min(axis=1)], axis=1)
+                if previous is not None:
+                    active &= ~np.all(np.abs(peaks - previous) < STEADY, axis=1)
+                    if not active.any():
+                        break
+                previous = peaks
+            else:
+                raise RuntimeError("the peer's pre-roll did not settle within 60 cycles")
+            starts[:, members] = x
+        return starts
+
+    def _evaluate(self, theta, with_jacobian):
+        if time.perf_counter() > self.deadline:
+            raise PeerTimeout
+        if self.start_mode == "preroll":
+            self.starts = self.periodic_starts(theta)
+        residuals = [None] * len(self.runs)
+        jacobians = [None] * len(self.runs)
+        for g in self.groups:
+            members, k = g["members"], len(g["members"])
+            args = (np.tile(theta[:, None], k), self.starts[:, members],
+                    np.hstack([self.runs[j]["u"] for j in members]))  # fmt: skip
+            if with_jacobian:
+                force, jac = (np.asarray(a) for a in g["jacobian"](*args))
+                jac = jac.reshape(jac.shape[0], k, len(self.free), order="C")
+            else:
+                force = np.asarray(g["value"](*args))
+            for i, j in enumerate(members):
+                r = (force[:, i] - self.runs[j]["force"]) / self.force_scale
+                residuals[j] = r - r.mean()  # the run's force offset at its optimum
+                if with_jacobian:
+                    jj = jac[:, i, :] / self.force_scale
+                    jacobians[j] = jj - jj.mean(axis=0)  # the same projection
+        r = np.concatenate(residuals)
+        sse = float(r @ r) * self.force_scale**2
+        self.history.append((time.perf_counter() - self.clock[0],
+                             time.process_time() - self.clock[1], sse))  # fmt: skip
+        return r, (np.vstack(jacobians) if with_jacobian else None)
+
+    def residuals(self, theta) -> np.ndarray:
+        self.evaluations += 1
+        return self._evaluate(np.asarray(theta, float), False)[0]
+
+    def jacobian(self, theta) -> np.ndarray:
+        self.jacobians += 1
+        return self._evaluate(np.asarray(theta, float), True)[1]
+
+    def sse(self, theta) -> float:
+        r = self._evaluate(np.asarray(theta, float), False)[0]
+        self.history.pop()
+        return float(r @ r) * self.force_scale**2
+
+    def run(self, budget: float, theta0=None):
+        """The fit; returns (θ, converged, message, solves)."""
+        self.clock = (time.perf_counter(), time.process_time())
+        self.deadline, self.history = self.clock[0] + budget, []
+        theta = np.zeros(len(self.free)) if theta0 is None else np.asarray(theta0, float)
+        low, high = self.scaling.bounds()
+        tol = 1e-8
+        previous = cost = math.inf
+        message = ""
+        try:
+            for solve in range(1, MAX_TRUST_REGION_SOLVES + 1):
+                if self.start_mode == "pinned":
+                    starts = self.periodic_starts(theta)
+                    moved = float(np.max(np.abs(starts - self.starts))) if solve > 1 else math.inf
+                    self.starts = starts
+                    if moved < REPIN_TOLERANCE and previous - cost <= RESTART_TOLERANCE * cost:
+                        return theta, True, message, solve - 1
+                sol = least_squares(self.residuals, np.clip(theta, low, high), jac=self.jacobian,
+                                    bounds=(low, high), method="trf", x_scale="jac", ftol=tol,
+                                    xtol=tol, gtol=tol, max_nfev=150)  # fmt: skip
+                theta, previous, cost, message = sol.x, cost, float(sol.cost), sol.message
+                if sol.status <= 0 or self.start_mode == "preroll":
+                    return theta, sol.status > 0, sol.message, solve
+            return theta, False, "still improving after the last restart", solve
+        except PeerTimeout:
+            best = min(range(len(self.history)), key=lambda i: self.history[i][2])
+            return None, False, f"stopped by the {budget:.0f} s budget (best SSE at eval {best})", 0
+
+    def standard_errors(self, theta) -> dict:
+        """Gauss-Newton standard errors of the free parameters [SI], from the peer's Jacobian."""
+        r, jac = self._evaluate(np.asarray(theta, float), True)
+        self.history.pop()
+        dof = len(r) - len(self.free) - len(self.runs)
+        try:
+            cov = np.linalg.inv(jac.T @ jac) * float(r @ r) / dof
+        except np.linalg.LinAlgError:
+            return dict.fromkeys(self.free, math.nan)
+        se = np.sqrt(np.clip(np.diag(cov), 0, None)) * self.scaling.derivative(theta)
+        return dict(zip(self.free, se, strict=True))
+
+    def parameters(self, theta, start: ParameterSet) -> ParameterSet:
+        return start.replace(**dict(zip(self.free, self.scaling.to_physical(theta), strict=True)))
+
+
+# Side by side ----------------------------------------------------------------------------------
+
+
+def reached(history, target: float):
+    """(wall, process time) of the first evaluation with SSE <= target, or (nan, nan)."""
+    for wall, cpu, sse in history:
+        if sse <= target:
+            return wall, cpu
+    return math.nan, math.nan
+
+
+def cvodes_checks(subset, start, true, samples, args, cutoff) -> None:
+    """CVODES tolerance against a 1e-10 / 1e-12 reference at the true parameters (same starts),
+    and the peer's Jacobian against central differences once (at the start, shortest run)."""
+    free = list(FREE)
+    ref = CvodesSensitivityPeer(subset, true, free, samples, rtol=1e-10, atol=1e-12,
+                                input_cutoff=cutoff)  # fmt: skip
+    zero = np.zeros(len(free))
+    ref.starts = ref.periodic_starts(zero)
+    started = time.perf_counter()
+    r_ref = ref.residuals(zero) * ref.force_scale
+    print(f"\nCVODES tolerance check on {len(subset)} runs at the true parameters, same starts "
+          f"(reference rtol 1e-10 / atol 1e-12: {time.perf_counter() - started:.1f} s per "
+          f"evaluation; SSE {float(r_ref @ r_ref):.6g} N^2):")  # fmt: skip
+    sigma = 0.01 * max(float(np.max(np.abs(r.force))) for r in subset)
+    for rtol, atol in [(1e-4, 1e-6), (1e-6, 1e-8), (1e-8, 1e-10)]:
+        peer = CvodesSensitivityPeer(subset, true, free, samples, rtol=rtol, atol=atol,
+                                     input_cutoff=cutoff)  # fmt: skip
+        peer.starts = ref.starts
+        started = time.perf_counter()
+        try:
+            r = peer.residuals(zero) * peer.force_scale
+        except RuntimeError as exc:
+            print(f"  rtol {rtol:.0e} / atol {atol:.0e}: failed ({str(exc)[-80:]})")
+            continue
+        wall = time.perf_counter() - started
+        d = r - r_ref
+        print(
+            f"  rtol {rtol:.0e} / atol {atol:.0e}: {wall:.2f} s per evaluation, force error "
+            f"max {np.max(np.abs(d)):.3g} N, RMS {np.sqrt(np.mean(d**2)):.3g} N (largest "
+            f"force noise sigma {sigma:.3g} N); SSE {float(r @ r):.8g} vs "
+            f"{float(r_ref @ r_ref):.8g} N^2 ({float(r @ r) / float(r_ref @ r_ref) - 1:+.2e})"
+        )
+    shortest = min(range(len(subset)), key=lambda i: len(subset[i].time))
+    peer = CvodesSensitivityPeer([subset[shortest]], start, free, [samples[shortest]],
+                                 rtol=args.cvodes_rtol, atol=args.cvodes_atol,
+                                 input_cutoff=cutoff, sensitivities=args.sensitivities)  # fmt: skip
+    peer.starts = peer.periodic_starts(zero)
+    started = time.perf_counter()
+    jac = peer.jacobian(zero)
+    t_jac = time.perf_counter() - started
+    h = 1e-4
+    fd = np.column_stack([(peer.residuals(zero + h * e) - peer.residuals(zero - h * e)) / (2 * h)
+                          for e in np.eye(len(free))])  # fmt: skip
+    err = np.linalg.norm(fd - jac, axis=0) / np.maximum(np.linalg.norm(fd, axis=0), 1e-12)
+    print(f"  Jacobian ({args.sensitivities}) vs central differences (h = {h:g} in ln p) on "
+          f"{subset[shortest].name}, at the start: relative column error max {err.max():.2g} "
+          f"({', '.join(f'{k} {e:.1e}' for k, e in zip(free, err, strict=True))}); one Jacobian "
+          f"{t_jac:.2f} s")  # fmt: skip
+
+
+def run_cvodes_peer(subset, start, true, samples, args, cutoff, free=FREE, options=None,
+                    budget=None):  # fmt: skip
+    """Builds and runs the CVODES-sensitivity peer; returns (peer, θ, converged, message, wall,
+    process time)."""
+    peer = CvodesSensitivityPeer(subset, start, list(free), samples, rtol=args.cvodes_rtol,
+                                 atol=args.cvodes_atol, options=options, input_cutoff=cutoff,
+                                 sensitivities=args.sensitivities, threads=args.threads,
+                                 start_mode=args.cvodes_start)  # fmt: skip
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    theta, ok, message, solves = peer.run(args.max_cvodes_seconds if budget is None else budget)
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    return peer, theta, ok, f"{message} ({solves} solves)", wall, cpu
+
+
+def summary_row(method, runs, sse, fd_sse, wall, cpu, reach, fd_wall, note=""):
+    ratio = reach[0] / fd_wall if math.isfinite(reach[0]) else math.nan
+    reach_text = f"{reach[0]:.1f} / {reach[1]:.1f}" if math.isfinite(reach[0]) else "not reached"
+    return (f"| {method} | {runs} | {sse:.6g} | {sse / fd_sse:.5f} | {wall:.1f} | {cpu:.1f} | "
+            f"{reach_text} | {ratio:.1f}x | {note} |" if math.isfinite(ratio) else
+            f"| {method} | {runs} | {sse:.6g} | {sse / fd_sse:.5f} | {wall:.1f} | {cpu:.1f} | "
+            f"{reach_text} | > {wall / fd_wall:.1f}x | {note} |")  # fmt: skip
+
+
+SUMMARY_HEADER = (
+    "| method | runs | final SSE [N^2] | SSE / fdident's | wall [s] | CPU [s] | wall / CPU to "
+    "fdident's SSE +0.1 % [s] | time ratio (to fdident's SSE vs fdident's wall) | status |\n"
+    "|---|---|---|---|---|---|---|---|---|"
+)
+
+
+# Blind starts ----------------------------------------------------------------------------------
+
+BLIND_VALVE = ["A_PVO", "g_PVR", "g_PVC", "p_PVR_crack", "p_PVC_crack", "A_BVO", "g_BVC",
+               "p_BVC_crack"]  # fmt: skip
+BLIND_FD = ["A_FDmax", "p_FD_crack", "p_max", "A_CO", "k_a", "F_0a"]
+BLIND_FREE = ["g_PVR", "p_PVR_crack", "A_PVO", "g_PVC", "p_PVC_crack", "A_BVO", "g_BVC",
+              "p_BVC_crack", "A_FDmax", "p_FD_crack", "A_CO", "F_0a", "k_a", "p_max"]  # fmt: skip
+BLIND_PEAK_ERROR = 2.0  # [%], success: every plan peak (>= 0.15 m/s) within this of the truth
+
+
+def plan_peaks(sim, params, plan):
+    """(rebound, compression) steady-state peaks [N] of the plan's runs >= 0.15 m/s within
+    stroke (NaN where a run fails)."""
+    out = []
+    for entry in sim.run_plan(params, plan):
+        if entry.run.peak_velocity < 0.15 - 1e-12 or entry.status != "ok":
+            continue
+        r = entry.result
+        out.append((r.peak_rebound_force, r.peak_compression_force))
+    return np.array(out)
+
+
+def blind_outcome(sim, truth, params, plan, se, converged, true_peaks):
+    """(success, worst peak error [%], parameters beyond 3 SE)."""
+    try:
+        peaks = plan_peaks(sim, params, plan)
+        worst = float(np.max(np.abs(peaks - true_peaks) / np.abs(true_peaks)) * 100)
+    except Exception:  # noqa: BLE001 (a fitted damper that does not simulate fails)
+        worst = math.inf
+    beyond = [k for k in BLIND_FREE if not abs(params[k] - truth[k]) <= 3 * se.get(k, math.nan)]
+    return converged and worst <= BLIND_PEAK_ERROR, worst, beyond
+
+
+def run_blind(args, plan, cutoff) -> None:
+    from fdident.simulate import Simulator
+    from fdident.synth import perturbed
+
+    base = ParameterSet.default()
+    print(f"\nblind starts: {args.blind} dampers = perturbed(Tab. 1, valve + FD parameters, seed "
+          f"{args.blind_seed}+i, factor 2), readings alternating absolute / compression; "
+          f"{args.blind_runs} runs of each (2 cycles, 1 kHz, 1 % force noise, 0.01 mm "
+          f"displacement noise, offsets within +-5 N); start Tab. 1, {len(BLIND_FREE)} free; "
+          f"success = converged and every steady-state peak of the Tab. 3 runs >= 0.15 m/s "
+          f"within {BLIND_PEAK_ERROR:g} % of the truth's")  # fmt: skip
+    rows, tally = [], {"fdident": 0, "CVODES peer": 0}
+    for i in range(args.blind):
+        reading = "absolute" if i % 2 == 0 else "compression"
+        options = {"accumulator_reference": reading}
+        truth = perturbed(base, BLIND_VALVE + BLIND_FD, seed=args.blind_seed + i, factor=2)
+        sim = Simulator(options)
+        traces, _ = synthesize(truth, plan, noise=0.01, displacement_noise=1e-5,
+                               force_offset=5.0, cycles=2, seed=1000 * args.blind_seed + i,
+                               simulator=sim)  # fmt: skip
+        runs = list(traces)
+        subset = [runs[j] for j in spread(len(runs), args.blind_runs)]
+        true_peaks = plan_peaks(sim, truth, plan)
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        try:
+            result = fit(subset, base, BLIND_FREE, FitSettings(model_options=options))
+            fd_ok, fd_params, fd_se = result.success, result.parameters, result.std_error
+            fd_sse = sse_fdident(result)
+        except Exception as exc:  # noqa: BLE001 (a failed fit is a result)
+            print(f"  damper {i}: fdident failed: {exc}")
+            fd_ok, fd_params, fd_se, fd_sse = False, base, {}, math.nan
+        fd_wall, fd_cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+        ok, worst, beyond = blind_outcome(sim, truth, fd_params, plan, fd_se, fd_ok, true_peaks)
+        tally["fdident"] += ok
+        rows.append(
+            f"| {i} | {reading} | fdident | {fd_ok} | {fd_sse:.6g} | {fd_wall:.1f} | "
+            f"{fd_cpu:.1f} | {worst:.2f} | {len(beyond)} | {'yes' if ok else 'no'} |"
+        )
+        samples = [residual_samples(r, FitSettings().interval) for r in subset]
+        try:
+            peer, theta, pk_ok, message, wall, cpu = run_cvodes_peer(
+                subset, base, None, samples, args, cutoff, free=BLIND_FREE, options=options,
+                budget=args.max_blind_seconds)  # fmt: skip
+        except RuntimeError as exc:
+            theta, pk_ok, message, wall, cpu = None, False, f"failed: {exc}"[:120], math.nan, 0
+        if theta is None:
+            sse = min((s for *_, s in peer.history), default=math.nan) if wall == wall else math.nan
+            ok, worst, beyond = False, math.nan, BLIND_FREE
+        else:
+            sse = peer.sse(theta)
+            params = peer.parameters(theta, base)
+            se = peer.standard_errors(theta)
+            ok, worst, beyond = blind_outcome(sim, truth, params, plan, se, pk_ok, true_peaks)
+        tally["CVODES peer"] += ok
+        rows.append(f"| {i} | {reading} | CVODES peer | {pk_ok} ({message}) | {sse:.6g} | "
+                    f"{wall:.1f} | {cpu:.1f} | {worst:.2f} | {len(beyond)} | "
+                    f"{'yes' if ok else 'no'} |")  # fmt: skip
+        print("\n".join(rows[-2:]), flush=True)
+    print(
+        "\n| damper | reading | method | converged | SSE [N^2] | wall [s] | CPU [s] | worst "
+        "peak error [%] | params beyond 3 SE | success |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("\n".join(rows))
+    print(f"success from the blind starts: fdident {tally['fdident']} of {args.blind}, CVODES "
+          f"peer {tally['CVODES peer']} of {args.blind}")  # fmt: skip
+
+
+# Scaling with the sampling rate -----------------------------------------------------------------
+
+
+def rate_case(args) -> None:
+    """One fit at one sampling rate in this process; prints a RATECASE json line."""
+    import json
+    import resource
+
+    true = ParameterSet.default()
+    plan = load_plan(PLAN)
+    traces, _ = synthesize(true, plan, noise=0.01, seed=args.seed, cycles=2,
+                           sample_rate=args.rate_case)  # fmt: skip
+    runs = list(traces)
+    subset = [runs[i] for i in spread(len(runs), args.rate_runs)]
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    result = fit(subset, start_parameters(true), list(FREE), FitSettings())
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    worst = max(abs(result.parameters[k] / true[k] - 1) for k in FREE) * 100
+    print("RATECASE " + json.dumps({
+        "rate": args.rate_case, "runs": len(subset), "samples": sum(len(r.time) for r in subset),
+        "wall": wall, "cpu": cpu, "iterations": result.iterations, "success": result.success,
+        "rss_before_mb": rss0 / 1024, "rss_peak_mb": rss / 1024, "worst_error": worst,
+        "final_cost": result.final_cost}))  # fmt: skip
+
+
+def run_rates(args) -> None:
+    import json
+    import subprocess
+    import sys
+
+    print(
+        f"\nscaling with the sampling rate: {args.rate_runs} runs, FitSettings() defaults, one "
+        "subprocess per case (peak RSS: ru_maxrss of that process, before and after the fit)"
+    )
+    rows = []
+    for rate in [float(r) for r in args.rates.split(",") if r.strip()]:
+        out = subprocess.run([sys.executable, __file__, "--rate-case", str(rate), "--rate-runs",
+                              str(args.rate_runs), "--seed", str(args.seed)],
+                             capture_output=True, text=True, check=False)  # fmt: skip
+        line = [x for x in out.stdout.splitlines() if x.startswith("RATECASE ")]
+        if not line:
+            print(f"  {rate:g} Hz failed: {out.stderr.strip()[-300:]}")
+            continue
+        c = json.loads(line[0][len("RATECASE ") :])
+        rows.append(c)
+        print(f"  {rate:g} Hz: {c}", flush=True)
+    print("\n| rate [Hz] | runs | samples | wall [s] | CPU [s] | iterations | converged | peak RSS "
+          "before / after fit [MB] | wall / 1 kHz wall | max param error |\n"
+          "|---|---|---|---|---|---|---|---|---|---|")  # fmt: skip
+    base = next((c["wall"] for c in rows if c["rate"] == 1000.0), math.nan)
+    for c in rows:
+        print(
+            f"| {c['rate']:g} | {c['runs']} | {c['samples']} | {c['wall']:.1f} | "
+            f"{c['cpu']:.1f} | {c['iterations']} | {c['success']} | "
+            f"{c['rss_before_mb']:.0f} / {c['rss_peak_mb']:.0f} | {c['wall'] / base:.2f} | "
+            f"{c['worst_error']:.2f} % |"
+        )
+
+
 # Main ------------------------------------------------------------------------------------------
 
 
@@ -255,9 +783,37 @@ def main() -> None:
         "--cold", action="store_true",
         help="compile the Radau step afresh (an empty FDIDENT_CACHE): wall time includes it",
     )  # fmt: skip
-    parser.add_argument("--max-iter", type=int, default=100, help="FitSettings.max_iter")
+    parser.add_argument("--max-iter", type=int, default=FitSettings().max_iter,
+                        help="FitSettings.max_iter")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0)
+    cv = parser.add_argument_group("CVODES-sensitivity peer")
+    cv.add_argument("--skip-cvodes", action="store_true", help="no CVODES-sensitivity peer")
+    cv.add_argument("--cvodes-runs", default="5,25", help="its run counts, e.g. 5,25,74")
+    cv.add_argument("--max-cvodes-seconds", type=float, default=600.0,
+                    help="stop each of its fits after this budget [s]")  # fmt: skip
+    cv.add_argument("--cvodes-rtol", type=float, default=1e-6)
+    cv.add_argument("--cvodes-atol", type=float, default=1e-8)
+    cv.add_argument("--sensitivities", choices=("casadi", "augmented"), default="casadi",
+                    help="casadi: CasADi's derivative of the integrator; augmented: the "
+                    "sensitivity equations integrated with the state")  # fmt: skip
+    cv.add_argument("--cvodes-start", choices=("pinned", "preroll"), default="pinned")
+    cv.add_argument("--threads", type=int, default=2, help="map threads per run length")
+    cv.add_argument("--skip-checks", action="store_true",
+                    help="no tolerance / finite-difference check")  # fmt: skip
+    bl = parser.add_argument_group("blind starts")
+    bl.add_argument("--blind", type=int, default=0, help="dampers (0 = none)")
+    bl.add_argument("--blind-runs", type=int, default=5, help="runs per damper")
+    bl.add_argument("--blind-seed", type=int, default=0)
+    bl.add_argument("--max-blind-seconds", type=float, default=600.0,
+                    help="budget of each peer fit [s]")  # fmt: skip
+    sc = parser.add_argument_group("scaling with the sampling rate")
+    sc.add_argument("--rates", default="", help="sampling rates [Hz], e.g. 1000,2000,10000")
+    sc.add_argument("--rate-runs", type=int, default=5, help="runs per rate case")
+    sc.add_argument("--rate-case", type=float, default=0.0, help=argparse.SUPPRESS)
     args = parser.parse_args()  # fmt: skip
+    if args.rate_case:
+        rate_case(args)
+        return
     if args.cold:
         os.environ["FDIDENT_CACHE"] = tempfile.mkdtemp(prefix="fdident-cold-")
 
@@ -343,8 +899,92 @@ def main() -> None:
             verdict = "met" if wall <= 120 else "NOT met"
             print(f"target (<= 120 s on the full plan): {verdict} ({wall:.1f} s)")  # fmt: skip
 
-    if args.skip_peer:
-        return
+    summary = []
+    for k in fd:
+        result, sse = fd[k]
+        summary.append(summary_row("fdident fit", k, sse, sse, result.wall_time,
+                                   result.cpu_time, (fd_plateau.get(k, math.nan), math.nan),
+                                   result.wall_time, result.status))  # fmt: skip
+    if not args.skip_peer:
+        run_lsoda_peers(args, all_runs, start, true, settings, fd, fd_plateau, summary)
+    if not args.skip_cvodes:
+        checked = args.skip_checks
+        for k in [int(c) for c in args.cvodes_runs.split(",") if c.strip()]:
+            subset = [all_runs[i] for i in spread(len(all_runs), k)]
+            k = len(subset)
+            if k not in fd:
+                result, *_ = run_fdident(subset, start, true, settings)
+                fd[k] = (result, sse_fdident(result))
+                summary.append(summary_row("fdident fit", k, fd[k][1], fd[k][1],
+                                           result.wall_time, result.cpu_time,
+                                           (math.nan, math.nan), result.wall_time,
+                                           result.status))  # fmt: skip
+            fd_result, fd_sse = fd[k]
+            samples = [residual_samples(r, settings.interval) for r in subset]
+            for r, s in zip(subset, samples, strict=True):
+                t = np.rint(fd_result.fitted_traces[r.name]["time [s]"].to_numpy() * 1000)
+                if not np.array_equal(t.astype(int), s):
+                    print(f"  warning: {r.name}: the peer's residual samples differ from fdident's")
+            if not checked:
+                cvodes_checks(subset, start, true, samples, args, settings.input_cutoff)
+                checked = True
+            print(
+                f"\nCVODES-sensitivity peer on {k} runs: rtol {args.cvodes_rtol:g} / atol "
+                f"{args.cvodes_atol:g}, Jacobian {args.sensitivities}, start "
+                f"{args.cvodes_start}, budget {args.max_cvodes_seconds:.0f} s ...",
+                flush=True,
+            )
+            peer, theta, ok, message, wall, cpu = run_cvodes_peer(
+                subset, start, true, samples, args, settings.input_cutoff
+            )
+            if theta is not None:
+                sse = peer.sse(theta)
+                params = peer.parameters(theta, start)
+                print(
+                    f"  {'converged' if ok else 'NOT converged'}: {message}; "
+                    f"{peer.evaluations} residual evaluations, {peer.jacobians} Jacobians, "
+                    f"wall {wall:.1f} s, CPU {cpu:.1f} s; SSE {sse:.8g} N^2 (fdident "
+                    f"{fd_sse:.8g}); recovered: {parameter_errors(params, true)}"
+                )
+            else:
+                sse = min((s for *_, s in peer.history), default=math.nan)
+                print(
+                    f"  {message}: {peer.evaluations} residual evaluations, {peer.jacobians} "
+                    f"Jacobians; best SSE {sse:.8g} N^2 (fdident {fd_sse:.8g})"
+                )
+            if peer.jacobians:
+                print(
+                    f"  per Jacobian about {wall / (peer.jacobians + 0.5 * peer.evaluations):.2f}"
+                    " s (wall / (Jacobians + residuals / 2), pre-roll included)"
+                )
+            reach = reached(peer.history, fd_sse * (1 + 1e-3))
+            summary.append(
+                summary_row(
+                    f"CVODES peer ({args.sensitivities})",
+                    k,
+                    sse,
+                    fd_sse,
+                    wall,
+                    cpu,
+                    reach,
+                    fd_result.wall_time,
+                    message if theta is not None else "stopped by budget",
+                )
+            )
+    print(
+        "\nside by side (fdident's row: its time to its own final cost +0.1 %; the ratio "
+        "column: the peer's wall time to fdident's final SSE +0.1 % / fdident's whole fit):"
+    )
+    print(SUMMARY_HEADER)
+    print("\n".join(summary))
+    if args.blind:
+        run_blind(args, load_plan(PLAN), settings.input_cutoff)
+    if args.rates:
+        run_rates(args)
+
+
+def run_lsoda_peers(args, all_runs, start, true, settings, fd, fd_plateau, summary) -> None:
+    """The LSODA single-shooting peer variants on ``--peer-runs`` runs."""
     k = args.peer_runs
     subset = [all_runs[i] for i in spread(len(all_runs), k)]
     if k not in fd and not args.skip_fdident:
@@ -374,7 +1014,9 @@ def main() -> None:
         peer_floor = float(res_true @ res_true)
         print(f"  peer SSE at the true parameters (its floor): {peer_floor:.6g} N^2", flush=True)
         peer.evaluations = 0
+        cpu0 = time.process_time()
         sol, finished, wall = peer.run(args.max_peer_seconds, conf["ls"])
+        peer.cpu_time = time.process_time() - cpu0
         best = min(s for _, s in peer.history) if peer.history else math.nan
         if finished:
             params = start.replace(**{n: start[n] * math.exp(th)
@@ -396,6 +1038,11 @@ def main() -> None:
             print(f"  peer reached its own floor (+0.1 %) after {own[0]:.1f} s")
         if math.isfinite(fd_sse):
             reach = [t for t, s in peer.history if s <= fd_sse * (1 + 1e-3)]
+            summary.append(summary_row(
+                f"LSODA peer '{variant}'", len(subset), sse, fd_sse, wall, peer.cpu_time,
+                (reach[0], math.nan) if reach else (math.nan, math.nan), fd_result.wall_time,
+                "finished" if finished else f"stopped by the {args.max_peer_seconds:.0f} s budget",
+            ))  # fmt: skip
             fd_wall = fd_result.wall_time
             print(
                 f"  fdident on the same {len(subset)} runs: SSE {fd_sse:.6g} N^2 in {fd_wall:.1f} s"
