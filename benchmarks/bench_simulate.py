@@ -1,9 +1,15 @@
-"""Wall time of the Tab. 3 plan to periodic steady state: fdident (CVODES) vs scipy solve_ivp.
+"""Wall time of the Tab. 3 plan to periodic steady state: fdident (compiled Radau, and its CVODES
+reference path) vs scipy solve_ivp.
 
-Run: ``.venv/bin/python benchmarks/bench_simulate.py`` (about 1–4 minutes).
+Run: ``.venv/bin/python benchmarks/bench_simulate.py`` (about 2–5 minutes).
 
-- fdident: ``Simulator().run_plan`` with default settings (CVODES rtol 1e-6 / atol 1e-8, one
-  integrator call per cycle, 400 output points per cycle, peaks settle to 0.5 N).
+- fdident: ``Simulator().run_plan`` with default settings (compiled fixed-step Radau IIA, 2
+  elements per output point with the analytic sine at the stage times, every element converged
+  to 1e-10, the cycle loop in C, runs shared out on 2 threads; 400 output points per cycle,
+  peaks settle to 0.5 N). The library is compiled once per model and cached; the cold figure
+  loads it from the cache.
+- fdident CVODES: the same with ``SimulationSettings(integrator="cvodes")`` (rtol 1e-6 / atol
+  1e-8, one integrator call per cycle, SX rhs in CasADi's virtual machine), the former default.
 - peer: the same equations (``DamperModel.rhs``) through ``scipy.integrate.solve_ivp`` with
   LSODA and BDF, optionally with the analytic Jacobian from CasADi, driven by the same
   cycle-by-cycle loop (one ``solve_ivp`` call per cycle, forces on the same 401-point grid,
@@ -204,7 +210,15 @@ def main() -> None:
           f"{sum(fd_cycles.values())} cycles, {simulated:.1f} s simulated")  # fmt: skip
     print(f"fdident plan, cold (new Simulator, incl. build): {t_cold:.3f} s")
     print(f"fdident plan, warm: min {t_fd:.3f} s, median {statistics.median(plan_times):.3f} s "
-          f"over {args.repeats} (target <= 1 s)")  # fmt: skip
+          f"over {args.repeats} (target <= 0.15 s)")  # fmt: skip
+    cvodes = Simulator(settings=SimulationSettings(integrator="cvodes"))
+    cvodes_times = []
+    for _ in range(args.repeats):
+        started = time.perf_counter()
+        cvodes.run_plan(params, plan)
+        cvodes_times.append(time.perf_counter() - started)
+    t_cvodes = min(cvodes_times)
+    print(f"fdident CVODES plan, warm: min {t_cvodes:.3f} s ({t_cvodes / t_fd:.1f}x the compiled)")
 
     # 2. reference and fdident's own error ---------------------------------------------------
     model = sim.model
@@ -213,16 +227,19 @@ def main() -> None:
     refs = {r: reference_peaks(model, params, r) for r in rep}
     print(f"\nreference (CVODES rtol 1e-10 / atol 1e-12, {REF_CYCLES} cycles per run): "
           f"{time.perf_counter() - started:.1f} s")  # fmt: skip
-    fd_err = {}
+    fd_err, cvodes_err = {}, {}
     for r in rep:
-        result = sim.run_sine(params, r.frequency, r.peak_velocity)
-        peaks = (result.peak_rebound_force, -result.peak_compression_force)
-        fd_err[r] = peak_error(result.cycles, peaks, refs[r])
+        for simulator, errors in ((sim, fd_err), (cvodes, cvodes_err)):
+            result = simulator.run_sine(params, r.frequency, r.peak_velocity)
+            peaks = (result.peak_rebound_force, -result.peak_compression_force)
+            errors[r] = peak_error(result.cycles, peaks, refs[r])
         ref = refs[r][result.cycles - 1]
         print(f"  {r.name:>18}: ref peaks at cycle {result.cycles} = {ref[0]:8.2f} / "
-              f"{ref[1]:8.2f} N; fdident error {fd_err[r]:.2e} N")  # fmt: skip
+              f"{ref[1]:8.2f} N; fdident error {fd_err[r]:.2e} N, "
+              f"CVODES {cvodes_err[r]:.2e} N")  # fmt: skip
     fd_max_err = max(fd_err.values())
-    print(f"fdident (CVODES rtol 1e-6 / atol 1e-8) max peak error: {fd_max_err:.3e} N")
+    print(f"fdident (compiled Radau, 2 elements per point) max peak error: {fd_max_err:.3e} N; "
+          f"fdident CVODES (rtol 1e-6 / atol 1e-8): {max(cvodes_err.values()):.3e} N")  # fmt: skip
 
     # 3. scipy peers: tolerance for equal accuracy, then the plan ------------------------------
     peer = Peer(model, params)
@@ -230,7 +247,11 @@ def main() -> None:
     methods = [("LSODA", False), ("BDF", False)]
     if not args.no_jac:
         methods += [("LSODA", True), ("BDF", True)]
-    rows = [("fdident CVODES", "1e-6/1e-8", t_fd, fd_max_err, 1.0, "measured")]
+    rows = [
+        ("fdident compiled Radau", "2 el./point, 1e-10", t_fd, fd_max_err, 1.0, "measured"),
+        ("fdident CVODES", "1e-6/1e-8", t_cvodes, max(cvodes_err.values()), t_cvodes / t_fd,
+         "measured"),
+    ]  # fmt: skip
     for method, jac in methods:
         label = f"scipy {method}" + (" +jac" if jac else "")
         chosen = None
@@ -285,9 +306,19 @@ def main() -> None:
         print(f"| {label} | {tol} | {t_plan:.3f} | {err:.2e} | {ratio:.1f}x | {how} |")
     lsoda = [row for row in rows if row[0] == "scipy LSODA"]
     if lsoda and math.isfinite(lsoda[0][4]):
-        verdict = "met" if lsoda[0][4] >= 8 and t_fd <= 1 else "NOT met"
-        print(f"\ntarget (plan <= 1 s and >= 8x faster than LSODA at equal accuracy): {verdict} "
-              f"(plan {t_fd:.3f} s, {lsoda[0][4]:.1f}x)")  # fmt: skip
+        verdict = "met" if lsoda[0][4] >= 100 and t_fd <= 0.15 else "NOT met"
+        print(f"\ntarget (plan <= 0.15 s and >= 100x faster than LSODA at equal accuracy): "
+              f"{verdict} (plan {t_fd:.3f} s, {lsoda[0][4]:.1f}x)")  # fmt: skip
+    # Where the compiled plan's time goes: Newton steps per element, and the C vs Python share.
+    stats = dict(sim._sine_map.stats)
+    elements = sum(fd_cycles.values()) * POINTS * sim.settings.elements_per_point
+    started = time.process_time()
+    sim.run_plan(params, plan)
+    cpu = time.process_time() - started
+    steps = sim._sine_map.stats["newton_iterations"] - stats["newton_iterations"]
+    print(f"profile: {elements} elements per plan, {steps / elements:.2f} Newton steps each, "
+          f"{cpu / elements * 1e6:.2f} us CPU per element including Python "
+          f"({cpu:.3f} s CPU per plan on {sim.settings.threads} threads)")  # fmt: skip
 
 
 if __name__ == "__main__":

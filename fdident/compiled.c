@@ -5,10 +5,12 @@
  * TOL_G) and to the CasADi-generated C of
  *   radau_g, radau_gj, radau_gp  one Radau IIA element G(X; x_in, u, p, h), where u is
  *                                (amplitude [m], frequency [Hz], tau0 [-]) for a sine test
- *                                (SINE_INPUT defined) or the fit's sample input
- *                                (x_mid [m], v [m/s], dt [s]),
+ *                                (SINE_INPUT defined) or the fit's element input, made
+ *                                from a sample's (x_mid [m], v [m/s], dt [s]) by held_input,
  *   rig_force (state, x, v, p) -> force [N] (Eq. 21),
- * with #defines NX, NS = 2 NX, NF 0 and NE (elements per output or sample interval).
+ *   rig_outputs (state, x, v, p) -> the model's NY outputs (DamperModel.outputs),
+ * with #defines NX, NS = 2 NX, NF 0, NY (outputs), N_ELEMENT_INPUTS (size of u) and NE
+ * (elements per output or sample interval).
  *
  * Every element is converged to max|G| <= TOL_G, as in the fit's map; only the way there is
  * faster: a quadratic predictor (the previous element's collocation polynomial, extrapolated
@@ -67,9 +69,10 @@ static double step(Work *wk, double *x, double *inc, double h, int *iterations, 
 /* An element of length h from tau0 (written to *tau if tau is not NULL: the sine input's
  * element start) that, if it does not converge, is replaced by two of half the length,
  * recursively up to MAX_REFINE times: where the step is too long for a root to exist (a valve
- * law's fold), the discretisation is refined there instead of failing. stats[2] counts the
- * elements refined. Returns the largest residual of the elements finally taken. */
-#define MAX_REFINE 6
+ * law's fold), the discretisation is refined there instead of failing (at worst 31 elements
+ * are tried, each with solve_element's restarts). stats[2] counts the elements refined.
+ * Returns the largest residual of the elements finally taken. */
+#define MAX_REFINE 4
 static double refined_step(Work *wk, double *x, double *inc, double tau0, double h,
                            double *tau, int depth, int *iterations, int *restarts,
                            long long *refined) {
@@ -105,6 +108,8 @@ static int work_alloc(Work *wk, const double *p) {
   n_iw = sz_iw > n_iw ? sz_iw : n_iw, n_w = sz_w > n_w ? sz_w : n_w;
   rig_force_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
   n_iw = sz_iw > n_iw ? sz_iw : n_iw, n_w = sz_w > n_w ? sz_w : n_w;
+  rig_outputs_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  n_iw = sz_iw > n_iw ? sz_iw : n_iw, n_w = sz_w > n_w ? sz_w : n_w;
   wk->iw = (casadi_int *)malloc((n_iw + 1) * sizeof(casadi_int));
   wk->w = (casadi_real *)malloc((n_w + 1) * sizeof(casadi_real));
   wk->p = p;
@@ -118,6 +123,21 @@ static int settled(const double *peaks, const double *previous, double steady, d
   double a = fabs(peaks[0] - previous[0]), b = fabs(peaks[1] - previous[1]);
   *change = a > b ? a : b;
   return a < steady && b < steady;
+}
+
+/* The model's NY outputs (rig_outputs) at n points: states (NX per point), x [m], v [m/s];
+ * y gets NY per point. Returns 0, or -1 if out of memory. */
+int outputs_at(int n, const double *states, const double *x, const double *v, const double *p,
+               double *y) {
+  Work wk;
+  if (!work_alloc(&wk, p)) return -1;
+  for (int i = 0; i < n; ++i) {
+    const casadi_real *arg[4] = {states + NX * i, x + i, v + i, p};
+    casadi_real *res[1] = {y + NY * i};
+    rig_outputs(arg, res, wk.iw, wk.w, 0);
+  }
+  free(wk.iw), free(wk.w);
+  return 0;
 }
 
 #ifdef SINE_INPUT
@@ -151,11 +171,12 @@ int sine_runs(int n_runs, const double *amp, const double *freq, const double *x
       double peaks[2] = {-INFINITY, INFINITY};
       memcpy(grid, x, sizeof x);
       for (int i = 0; i <= points; ++i) {
-        for (int e = 0; i > 0 && e < NE; ++e) {
+        for (int e = 0; i > 0 && e < NE && worst <= TOL_G; ++e) {
           double r = refined_step(&wk, x, inc, ((double)(i - 1) * NE + e) * h, h, &u[2], 0,
                                   &iterations, &restarts, &refined);
           if (!(r <= worst)) worst = r; /* a NaN residual sticks */
         }
+        if (!(worst <= TOL_G)) break; /* not converged: the run stops and reports it */
         memcpy(grid + NX * i, x, sizeof x);
         double phase = two_pi * (double)i / points;
         double force = force_at(&wk, x, amp[k] * sin(phase),
@@ -177,58 +198,80 @@ int sine_runs(int n_runs, const double *amp, const double *freq, const double *x
   return 0;
 }
 #else
+/* The fit's element input of a sample (x_mid, v, dt) whose velocity is held; with
+ * N_ELEMENT_INPUTS = 4 it is (x_mid, v at both stage times, dt). */
+static void held_input(double *ue, const double *us) {
+#if N_ELEMENT_INPUTS == 4
+  ue[0] = us[0], ue[1] = us[1], ue[2] = us[1], ue[3] = us[2];
+#else
+  ue[0] = us[0], ue[1] = us[1], ue[2] = us[2];
+#endif
+}
+
+/* The samples s0 .. s1 - 1 from x. The states after each are written to out (NX per sample,
+ * if out is not NULL), the residual of each to residual (if not NULL), and the force peaks
+ * after each (at its x_mid and v) to peaks. Stops at the first sample that does not converge
+ * and returns its residual (else the largest). */
+static double samples(Work *wk, double *x, double *inc, const double *u, int s0, int s1,
+                      double *out, double *residual, double *peaks, int *iterations,
+                      int *restarts, long long *refined) {
+  double ue[N_ELEMENT_INPUTS], worst = 0.0;
+  wk->u = ue;
+  peaks[0] = -INFINITY, peaks[1] = INFINITY;
+  for (int s = s0; s < s1; ++s) {
+    double sample_worst = 0.0;
+    held_input(ue, u + 3 * s);
+    for (int e = 0; e < NE && sample_worst <= TOL_G; ++e) {
+      double r = refined_step(wk, x, inc, 0.0, 1.0 / NE, NULL, 0, iterations, restarts,
+                              refined);
+      if (!(r <= sample_worst)) sample_worst = r;
+    }
+    if (out) memcpy(out + NX * s, x, NX * sizeof(double));
+    if (residual) residual[s] = sample_worst;
+    if (!(sample_worst <= worst)) worst = sample_worst;
+    if (!(sample_worst <= TOL_G)) return worst; /* reported; the rest is not computed */
+    double force = force_at(wk, x, ue[0], ue[1]);
+    if (force > peaks[0]) peaks[0] = force;
+    if (force < peaks[1]) peaks[1] = force;
+  }
+  return worst;
+}
+
 /* One measured record of n_samples sample inputs u[3 s ...] = (x_mid, v, dt), from x0. If
  * n_cycle > 0, its first n_cycle samples are first repeated from x0 until both force peaks
  * (after each sample, at its x_mid and v) change by less than `steady` [N] from one repetition
  * to the next, or max_cycles (the periodic pre-roll of Simulator.run_measured). Writes the
- * record's start state (start, NX), the states after each sample (NX per sample), the residual per sample, the pre-roll repetitions,
- * their last peak change [N] (INFINITY if it did not settle, 0 without pre-roll) and their
- * largest residual. stats as sine_runs. Returns 0, or -1 if out of memory. */
+ * record's start state (start, NX), the states after each sample (NX per sample) and the
+ * residual of each, the pre-roll repetitions, their last peak change [N] (INFINITY if they did
+ * not settle, 0 without pre-roll) and their largest residual. The first sample that does not
+ * converge ends the run (its residual is reported; the samples after it are left unset).
+ * stats as sine_runs. Returns 0, or -1 if out of memory. */
 int measured_run(int n_samples, int n_cycle, const double *x0, const double *u, const double *p,
                  int max_cycles, double steady, double *start, double *states, double *residual,
-                 int *cycles,
-                 double *change, double *preroll_residual, long long *stats) {
+                 int *cycles, double *change, double *preroll_residual, long long *stats) {
   Work wk;
   if (!work_alloc(&wk, p)) return -1;
-  const double h = 1.0 / NE;
   int iterations = 0, restarts = 0;
   long long refined = 0;
-  double x[NX], inc[NS], previous[2] = {0.0, 0.0};
+  double x[NX], inc[NS], peaks[2], previous[2] = {0.0, 0.0};
   memcpy(x, x0, sizeof x);
   memset(inc, 0, sizeof inc);
   *cycles = 0;
   *change = n_cycle > 0 ? INFINITY : 0.0;
   *preroll_residual = 0.0;
   while (n_cycle > 0 && *cycles < max_cycles) {
-    double peaks[2] = {-INFINITY, INFINITY}, worst = 0.0;
     ++*cycles;
-    for (int s = 0; s < n_cycle; ++s) {
-      wk.u = u + 3 * s;
-      for (int e = 0; e < NE; ++e) {
-        double r = refined_step(&wk, x, inc, 0.0, h, NULL, 0, &iterations, &restarts, &refined);
-        if (!(r <= worst)) worst = r;
-      }
-      double force = force_at(&wk, x, wk.u[0], wk.u[1]);
-      if (force > peaks[0]) peaks[0] = force;
-      if (force < peaks[1]) peaks[1] = force;
-    }
-    *preroll_residual = worst;
-    if (!(worst <= TOL_G)) break;
+    *preroll_residual = samples(&wk, x, inc, u, 0, n_cycle, NULL, NULL, peaks, &iterations,
+                                &restarts, &refined);
+    if (!(*preroll_residual <= TOL_G)) break;
     if (*cycles > 1 && settled(peaks, previous, steady, change)) break;
     previous[0] = peaks[0], previous[1] = peaks[1];
   }
   memcpy(start, x, sizeof x);
-  if (!(*preroll_residual <= TOL_G)) n_samples = 0; /* reported, nothing more to do */
-  for (int s = 0; s < n_samples; ++s) {
-    double worst = 0.0;
-    wk.u = u + 3 * s;
-    for (int e = 0; e < NE; ++e) {
-      double r = refined_step(&wk, x, inc, 0.0, h, NULL, 0, &iterations, &restarts, &refined);
-      if (!(r <= worst)) worst = r;
-    }
-    memcpy(states + NX * s, x, sizeof x);
-    residual[s] = worst;
-  }
+  for (int s = 0; s < n_samples; ++s) residual[s] = NAN;
+  if (*preroll_residual <= TOL_G)
+    samples(&wk, x, inc, u, 0, n_samples, states, residual, peaks, &iterations, &restarts,
+            &refined);
   stats[0] += iterations;
   stats[1] += restarts;
   stats[2] += refined;

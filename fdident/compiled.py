@@ -35,7 +35,7 @@ import numpy as np
 
 from fdident.identify.compile import shared_library
 from fdident.identify.radau import RADAU_A, RadauMap
-from fdident.model.damper import DamperModel
+from fdident.model.damper import OUTPUT_NAMES, DamperModel
 
 #: Radau IIA, 2 stages: stage times within an element.
 RADAU_C = (1.0 / 3.0, 1.0)
@@ -80,15 +80,32 @@ class _Compiled:
     def _source(self) -> str:
         m = self.model
         generator = ca.CodeGenerator(f"{self.name}.c", {"with_header": False})
-        force_args = [m.state, m.displacement, m.velocity, m.p]
-        for function in [*self._element_functions(),
-                         ca.Function("rig_force", force_args, [m.force(*force_args)])]:  # fmt: skip
+        point = [m.state, m.displacement, m.velocity, m.p]
+        element = self._element_functions()
+        for function in [*element,
+                         ca.Function("rig_force", point, [m.force(*point)]),
+                         ca.Function("rig_outputs", point, [m.outputs(*point)])]:  # fmt: skip
             generator.add(function)
+        n_inputs = element[0].size1_in(2)  # the element's input u
         defines = (f"#define NX {self.n_x}\n#define NS {2 * self.n_x}\n#define NF 0\n"
+                   f"#define NY {len(OUTPUT_NAMES)}\n#define N_ELEMENT_INPUTS {n_inputs}\n"
                    f"#define NE {self.elements}\n{self.defines}")  # fmt: skip
         element_solver = files("fdident.identify").joinpath("radau_map.c").read_text()
         driver = files("fdident").joinpath("compiled.c").read_text()
         return "\n".join([FAST_POW, generator.dump(), defines, element_solver, driver])
+
+    def outputs(self, states: np.ndarray, x: np.ndarray, v: np.ndarray, p) -> dict:
+        """As :meth:`fdident.model.damper.DamperModel.evaluate_outputs`, in C."""
+        states = np.ascontiguousarray(np.asarray(states, dtype=float).T)  # (N, n_x)
+        n = states.shape[0]
+        x = np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float).ravel(), (n,)))
+        v = np.ascontiguousarray(np.broadcast_to(np.asarray(v, dtype=float).ravel(), (n,)))
+        p = np.ascontiguousarray(np.asarray(p, dtype=float).ravel())
+        y = np.empty((n, len(OUTPUT_NAMES)))
+        if self._lib.outputs_at(ctypes.c_int(n), _pointer(states), _pointer(x), _pointer(v),
+                                _pointer(p), _pointer(y)) != 0:  # fmt: skip
+            raise MemoryError("the outputs could not allocate their work space")
+        return dict(zip(OUTPUT_NAMES, np.ascontiguousarray(y.T), strict=True))
 
     def _count(self, stats: np.ndarray) -> None:
         self.stats["newton_iterations"] += int(stats[0])

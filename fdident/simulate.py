@@ -360,7 +360,7 @@ class Simulator:
                 )
             tau, x, v = self._cycle_grid(run)
             states = out.states[k]
-            y = self.model.evaluate_outputs(states, x, v, p)
+            y = self._sine_map.outputs(states, x, v, p)
             time = (out.cycles[k] - 1 + tau) / run.frequency
             results.append(self._result(time, x, v, y, states[:, -1], frequency=run.frequency,
                                         cycles=int(out.cycles[k]), states=states))  # fmt: skip
@@ -427,32 +427,33 @@ class Simulator:
         p = params.vector()
         inputs = np.vstack([0.5 * (x[1:] + x[:-1]), np.diff(x) / dt, dt])
         state = self.model.initial_state(params) if initial_state is None else initial_state
+        v = np.gradient(x, time)
         if self._compiled:
-            states = self._compiled_record(state, inputs, time, frequency, p)
+            sample_map = self._sample_map(float(np.median(dt)))
+            states = self._compiled_record(sample_map, state, inputs, time, frequency, p)
+            y = sample_map.outputs(states, x, v, p)
         else:
             if frequency is not None:
                 state = self._preroll(state, inputs, time, frequency, p)
             states = np.hstack([state[:, None], self._integrate_samples(state, inputs, p)])
-        v = np.gradient(x, time)
-        y = self.model.evaluate_outputs(states, x, v, p)
+            y = self.model.evaluate_outputs(states, x, v, p)
         return self._result(time, x, v, y, states[:, -1], frequency=frequency, states=states)
 
-    def _compiled_record(self, state, inputs, time, frequency, p) -> np.ndarray:
+    def _compiled_record(self, sample_map, state, inputs, time, frequency, p) -> np.ndarray:
         """States at every sample: pre-roll and record in C (``compiled.SampleMap``)."""
         s = self.settings
         n_cycle = 0 if frequency is None else cycle_samples(time, frequency)
-        sample_map = self._sample_map(float(np.median(inputs[2])))
         out = sample_map.run(state, inputs, p, n_cycle, s.max_cycles, s.steady_tolerance)
         if not out.preroll_residual <= RADAU_TOLERANCE:
             raise SimulationError(f"integration failed in the pre-roll: a Radau element did not "
                                   f"converge (residual {out.preroll_residual:.2g})")  # fmt: skip
         if not out.change < s.steady_tolerance:
             raise SimulationError(f"pre-roll did not settle within {s.max_cycles} cycles")
-        worst = int(np.argmax(np.where(np.isnan(out.residual), np.inf, out.residual)))
-        if not out.residual[worst] <= RADAU_TOLERANCE:
+        failed = np.flatnonzero(~(out.residual <= RADAU_TOLERANCE))
+        if failed.size:  # the run stopped there
             raise SimulationError(
-                f"integration failed at sample {worst}: a Radau element did not converge "
-                f"(residual {out.residual[worst]:.2g})"
+                f"integration failed at sample {failed[0]}: a Radau element did not converge "
+                f"(residual {out.residual[failed[0]]:.2g})"
             )
         return np.hstack([out.start[:, None], out.states])
 
