@@ -71,6 +71,10 @@ class FitRequest:
         or None.
     starts, seed, spread
         Multi-start: further Latin-hypercube starts (0 = none), their seed and box factor.
+    measurements, out_dir
+        The data folder (default: the one the traces were read from) and the folder the
+        fit's outputs go to: the paths of the ``fdident profile`` command that
+        ``fit_report.md`` suggests (placeholders where unknown).
     """
 
     name: str
@@ -82,6 +86,13 @@ class FitRequest:
     starts: int = 0
     seed: int = 0
     spread: float = 2.0
+    measurements: Path | None = None
+    out_dir: Path | None = None
+
+    def report(self, result: FitResult) -> str:
+        """``fit_report.md`` of ``result``, its profile command with this data set's paths."""
+        measurements = self.measurements or getattr(self.traces, "metadata", {}).get("source")
+        return result.report(measurements, self.out_dir)
 
 
 @dataclass
@@ -149,18 +160,18 @@ def fit_request(request: FitRequest, fit_function=fit, *, progress=None, log_fil
         }  # fmt: skip
         if message is not None:
             message(f"kept {readings.iloc[0]['reading']} ({selection.margin()})")
-        report = result.report() + selection.report()
+        report = request.report(result) + selection.report()
     else:
         result = fit_function(traces, start, free, settings, progress=progress,
                               log_file=log_file, message=message)  # fmt: skip
-        report = result.report()
+        report = request.report(result)
     if request.starts:
         starts = multistart(fit_function, traces, start, free, request.starts, request.seed,
                             request.spread, settings, first=result, message=message,
                             workers=workers, scheduler=scheduler)  # fmt: skip
         table = starts.table()
         result = starts.best
-        report = result.report() + "\n" + starts.report()
+        report = request.report(result) + "\n" + starts.report()
         if message is not None:
             message(f"multi-start: {len(starts.converged)} of {len(starts.results)} converged; "
                     f"best cost {result.final_cost:.6g}")  # fmt: skip

@@ -28,7 +28,11 @@ bounds); *practically non-identifiable* when a side stays below the threshold up
 bound but the profile is not flat; *not determined* when a side that did not cross ended
 otherwise (``max_points`` reached, or a point could not be computed). The two sides of
 every parameter are independent tasks for :func:`fdident.parallel.run_tasks`: serially, on a
-process pool or on Dask, with identical results.
+process pool or on Dask, with identical results. Each side builds the fit's own problem once
+(its free set, so its compiled sample map comes from the cache) and solves every point in it
+by the fit's trust region with the profiled entry of θ held
+(:func:`fdident.identify.solve.solve_with_fixed`); a fit made with IPOPT is profiled by the
+trust region too.
 """
 
 from __future__ import annotations
@@ -231,33 +235,42 @@ def _refine(run, root, below, below_warm, above, budget: int) -> None:
 
 
 def profile_side(task: SideTask) -> Side:
-    """Compute one side of one profile (the task :func:`profile_likelihood` distributes)."""
-    from fdident.identify.solve import fit
+    """Compute one side of one profile (the task :func:`profile_likelihood` distributes).
 
-    scaling = ParameterScaling.build([task.name], task.optimum, task.fit_settings.scaling)
-    others = [n for n in task.free if n != task.name]
-    runs = list(task.traces)
+    One :class:`~fdident.identify.problem.ShootingProblem` is built at the optimum with the
+    fit's own free set (so its compiled sample map is the fit's, from the cache) and serves
+    every point: θ = 0 is the optimum, the profiled entry of θ is u, and each point is the
+    trust-region solve (:func:`fdident.identify.solve.solve_with_fixed`) with that entry held,
+    started from the neighbouring point's θ. The runs are first brought to the fit's model
+    rate, as :func:`~fdident.identify.solve.fit` does.
+    """
+    from fdident.identify.problem import ShootingProblem
+    from fdident.identify.solve import _at_model_rate, solve_with_fixed
 
-    if others:
+    settings = task.fit_settings
+    runs, _ = _at_model_rate(list(task.traces), settings.model_rate)
+    problem = ShootingProblem(runs, task.optimum, list(task.free), settings)
+    index = problem.free.index(task.name)
+
+    def at(theta) -> dict[str, float]:
+        return dict(zip(problem.free, problem.scaling.to_physical(theta), strict=True))
+
+    if problem.n_free > 1:
 
         def evaluate(u, warm):
-            value = scaling.to_physical([u])[0]
-            start = (warm or task.optimum).replace(**{task.name: value})
-            result = fit(runs, start, others, task.fit_settings)
-            parameters = {n: result.parameters[n] for n in task.free}
-            return (value, result.final_cost, result.success, result.iterations, parameters,
-                    result.parameters)  # fmt: skip
+            theta0 = np.zeros(problem.n_free) if warm is None else warm.copy()
+            theta0[index] = u
+            theta, cost, success, jacobians = solve_with_fixed(problem, theta0, [index], settings)
+            parameters = at(theta)
+            return parameters[task.name], cost, success, jacobians, parameters, theta
 
     else:  # nothing else to re-optimise but the offsets, which are the mean residual per run
-        from fdident.identify.problem import ShootingProblem
-
-        problem = ShootingProblem(runs, task.optimum, [task.name], task.fit_settings)
 
         def evaluate(u, warm):
             w = problem.initial_guess(np.array([u]))
-            value = problem.scaling.to_physical([u])[0]
             cost = 0.5 * float(np.sum(w[problem.index_e] ** 2))
-            return value, cost, True, 0, {task.name: value}, None
+            parameters = at([u])
+            return parameters[task.name], cost, True, 0, parameters, None
 
     return walk(evaluate, task.direction, task.first_step, task.bound, task.reference,
                 task.variance, task.settings)  # fmt: skip

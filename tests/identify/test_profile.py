@@ -13,6 +13,7 @@ import pytest
 from fdident.cli import main
 from fdident.errors import FitError
 from fdident.identify import FitSettings, fit
+from fdident.identify.batch import FitRequest, fit_request
 from fdident.identify.profile import (
     FLAT_TOLERANCE,
     THRESHOLD,
@@ -255,6 +256,20 @@ def test_fit_report_suggests_a_profile_for_the_intervals_it_distrusts(closed_fit
         beyond.distrusted_intervals()["A_PVO"][-1] == "its interval reaches beyond a declared bound"
     )
     assert "No Wald interval above looks suspect" in trusted.report()
+
+
+def test_a_fit_report_names_the_data_and_output_folders_in_its_profile_command(
+    closed_valve, closed_start, closed_fit, tmp_path
+):
+    """The fit report written for a data set (single or batch fit) gives the command with
+    that data folder and that output folder, not placeholders."""
+    folder, traces, _ = closed_valve
+    out = tmp_path / "fit"
+    request = FitRequest("data", traces, closed_start[0], CLOSED_FREE, FitSettings(), out_dir=out)
+    outcome = fit_request(request, lambda *args, **kwargs: closed_fit)
+    assert (f"fdident profile {folder} --params {out}/fitted.yaml --free A_PVO,p_max "
+            f"--profile A_PVO,p_max --out {out}/profile") in outcome.report  # fmt: skip
+    assert "MEASUREMENTS_DIR" not in outcome.report and "FIT_DIR" not in outcome.report
 
 
 def test_cli_help_and_bad_input_give_named_errors_and_no_output(
