@@ -53,7 +53,7 @@ def records(params: ParameterSet) -> dict:
     out = {}
     low, high = stroke_limits(params)
     for run in load_plan(PLAN).runs:
-        if not low < -run.amplitude and run.amplitude < high:
+        if not (low < -run.amplitude and run.amplitude < high):
             continue  # beyond the stroke: skipped, as synth does
         t = np.arange(0.0, CYCLES / run.frequency + 0.5 / RATE, 1.0 / RATE)
         out[run.name] = (t, run.amplitude * np.sin(2 * math.pi * run.frequency * t),
