@@ -546,14 +546,16 @@ def cvodes_checks(subset, start, true, samples, args, cutoff) -> None:
             f"{float(r_ref @ r_ref):.8g} N^2 ({float(r @ r) / float(r_ref @ r_ref) - 1:+.2e})"
         )
     shortest = min(range(len(subset)), key=lambda i: len(subset[i].time))
+    # At 1e-10 / 1e-12, so that the integration error (~1e-2 N at 1e-6) does not swamp the
+    # central differences (measured at 1e-6: column errors up to 14 %, all of them FD noise).
     peer = CvodesSensitivityPeer([subset[shortest]], start, free, [samples[shortest]],
-                                 rtol=args.cvodes_rtol, atol=args.cvodes_atol,
-                                 input_cutoff=cutoff, sensitivities=args.sensitivities)  # fmt: skip
+                                 rtol=1e-10, atol=1e-12, input_cutoff=cutoff,
+                                 sensitivities=args.sensitivities)  # fmt: skip
     peer.starts = peer.periodic_starts(zero)
     started = time.perf_counter()
     jac = peer.jacobian(zero)
     t_jac = time.perf_counter() - started
-    h = 1e-4
+    h = 1e-3
     fd = np.column_stack([(peer.residuals(zero + h * e) - peer.residuals(zero - h * e)) / (2 * h)
                           for e in np.eye(len(free))])  # fmt: skip
     err = np.linalg.norm(fd - jac, axis=0) / np.maximum(np.linalg.norm(fd, axis=0), 1e-12)
