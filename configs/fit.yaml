@@ -2,6 +2,7 @@
 solver: trust-region      # trust-region (single shooting, scipy) | ipopt (lifted multiple shooting)
 step_tolerance: 1.0e-8    # trust-region: relative change of cost, step or gradient to stop
 interval: 0.02            # shooting-interval length [s], at least 20 samples (the first is burn-in)
+model_rate: 2000.0        # faster records are decimated to about this rate [Hz] (0 = off)
 samples_per_cycle: 0      # residual budget per cycle (0 = every sample)
 force_offset: true        # fit a force-sensor offset per run [N]
 input_cutoff: 100.0       # zero-phase low-pass of the measured displacement [Hz]

@@ -6,7 +6,8 @@
  *   radau_g, radau_gj, radau_gp  one Radau IIA element G(X; x_in, u, p, h), where u is
  *                                (amplitude [m], frequency [Hz], tau0 [-]) for a sine test
  *                                (SINE_INPUT defined) or the fit's element input, made
- *                                from a sample's (x_mid [m], v [m/s], dt [s]) by held_input,
+ *                                from a sample's inputs (fdident.identify.radau.INPUTS) by
+ *                                element_input,
  *   rig_force (state, x, v, p) -> force [N] (Eq. 21),
  *   rig_outputs (state, x, v, p) -> the model's NY outputs (DamperModel.outputs),
  * with #defines NX, NS = 2 NX, NF 0, NY (outputs), N_ELEMENT_INPUTS (size of u) and NE
@@ -198,16 +199,6 @@ int sine_runs(int n_runs, const double *amp, const double *freq, const double *x
   return 0;
 }
 #else
-/* The fit's element input of a sample (x_mid, v, dt) whose velocity is held; with
- * N_ELEMENT_INPUTS = 4 it is (x_mid, v at both stage times, dt). */
-static void held_input(double *ue, const double *us) {
-#if N_ELEMENT_INPUTS == 4
-  ue[0] = us[0], ue[1] = us[1], ue[2] = us[1], ue[3] = us[2];
-#else
-  ue[0] = us[0], ue[1] = us[1], ue[2] = us[2];
-#endif
-}
-
 /* The samples s0 .. s1 - 1 from x. The states after each are written to out (NX per sample,
  * if out is not NULL), the residual of each to residual (if not NULL), and the force peaks
  * after each (at its x_mid and v) to peaks. Stops at the first sample that does not converge
@@ -220,8 +211,8 @@ static double samples(Work *wk, double *x, double *inc, const double *u, int s0,
   peaks[0] = -INFINITY, peaks[1] = INFINITY;
   for (int s = s0; s < s1; ++s) {
     double sample_worst = 0.0;
-    held_input(ue, u + 3 * s);
     for (int e = 0; e < NE && sample_worst <= TOL_G; ++e) {
+      element_input(ue, u + NU * s, e);
       double r = refined_step(wk, x, inc, 0.0, 1.0 / NE, NULL, 0, iterations, restarts,
                               refined);
       if (!(r <= sample_worst)) sample_worst = r;
@@ -230,14 +221,14 @@ static double samples(Work *wk, double *x, double *inc, const double *u, int s0,
     if (residual) residual[s] = sample_worst;
     if (!(sample_worst <= worst)) worst = sample_worst;
     if (!(sample_worst <= TOL_G)) return worst; /* reported; the rest is not computed */
-    double force = force_at(wk, x, ue[0], ue[1]);
+    double force = force_at(wk, x, ue[0], u[NU * s + 3]);
     if (force > peaks[0]) peaks[0] = force;
     if (force < peaks[1]) peaks[1] = force;
   }
   return worst;
 }
 
-/* One measured record of n_samples sample inputs u[3 s ...] = (x_mid, v, dt), from x0. If
+/* One measured record of n_samples sample inputs u[NU s ...] (radau.INPUTS), from x0. If
  * n_cycle > 0, its first n_cycle samples are first repeated from x0 until both force peaks
  * (after each sample, at its x_mid and v) change by less than `steady` [N] from one repetition
  * to the next, or max_cycles (the periodic pre-roll of Simulator.run_measured). Writes the

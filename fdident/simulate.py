@@ -171,6 +171,30 @@ def cycle_samples(time: np.ndarray, frequency: float) -> int:
     return max(int(np.searchsorted(time, time[0] + 1.0 / frequency)), 2)
 
 
+#: Rows of the sample inputs: x at the interval's midpoint [m], mean velocity Δx/Δt, velocity
+#: at the interval's start and end [m/s], Δt [s] (see :func:`sample_inputs`; the fit's map
+#: and the compiled simulation take the same rows).
+INPUTS = ("x_mid", "v_mean", "v_start", "v_end", "dt")
+
+
+def sample_inputs(time: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The map's inputs (rows :data:`INPUTS`) for the intervals of a record x(t) [s, m].
+
+    Within an interval the displacement is the cubic Hermite interpolant of its end values
+    and end velocities (central differences), so the velocity at a stage time is
+
+        v(τ) = v̄·6τ(1 − τ) + v₀·(1 − 4τ + 3τ²) + v₁·(3τ² − 2τ),   v̄ = Δx/Δt,
+
+    and integrates to Δx exactly (``radau_map.c``). Holding v̄ over the interval instead
+    delays the velocity by half a sample: measured on records sampled at 10 kHz and fitted
+    at 1 kHz that bias was 3.6 % in g_PVR (docs/model.md).
+    """
+    time, x = np.asarray(time, dtype=float), np.asarray(x, dtype=float)
+    dt = np.diff(time)
+    v = np.gradient(x, time)
+    return np.vstack([0.5 * (x[1:] + x[:-1]), np.diff(x) / dt, v[:-1], v[1:], dt])
+
+
 class Simulator:
     """Simulates rig tests of one damper model; integrators are built once and reused.
 
@@ -252,15 +276,21 @@ class Simulator:
 
     @cached_property
     def _sample_integrator(self) -> ca.Function:
-        """A chunk of samples; u = (x_mid, v, dt) held over each sample interval.
+        """A chunk of samples; u = the sample inputs (``fdident.identify.radau.INPUTS``) and
+        the sample's index in the chunk, so that τ = t − index ∈ [0, 1] within each sample.
 
         Time is counted in samples, so dt may vary from sample to sample; a padded
-        interval has dt = 0 and changes nothing.
+        interval has dt = 0 and changes nothing. The velocity is that of the sample's cubic
+        Hermite interpolant at τ, as in the fit's map.
         """
         m = self.model
-        u = ca.SX.sym("u", 3)
-        ode = u[2] * m.rhs(m.state, u[0], u[1], m.p)
-        dae = {"x": m.state, "u": u, "p": m.p, "ode": ode}
+        u, t = ca.SX.sym("u", len(INPUTS) + 1), ca.SX.sym("t")
+        x_mid, v_mean, v_start, v_end, dt, index = (u[i] for i in range(len(INPUTS) + 1))
+        tau = t - index
+        v = (v_mean * 6 * tau * (1 - tau) + v_start * (1 - 4 * tau + 3 * tau**2)
+             + v_end * (3 * tau**2 - 2 * tau))  # fmt: skip
+        ode = dt * m.rhs(m.state, x_mid, v, m.p)
+        dae = {"x": m.state, "t": t, "u": u, "p": m.p, "ode": ode}
         grid = np.arange(1, self.settings.chunk_samples + 1, dtype=float)
         # The input jumps at every sample; BDF orders above 2 (not A-stable) then failed their
         # error test on the lightly damped accumulator mode with noisy measured input.
@@ -425,7 +455,7 @@ class Simulator:
             raise SimulationError("time must be strictly increasing")
         self.check_stroke(params, float(x.min()), float(x.max()), "measured displacement")
         p = params.vector()
-        inputs = np.vstack([0.5 * (x[1:] + x[:-1]), np.diff(x) / dt, dt])
+        inputs = sample_inputs(time, x)
         state = self.model.initial_state(params) if initial_state is None else initial_state
         v = np.gradient(x, time)
         if self._compiled:
@@ -466,7 +496,10 @@ class Simulator:
             u = inputs[:, start : start + chunk]
             width = u.shape[1]
             if width < chunk:  # pad with zero-length intervals
-                u = np.hstack([u, np.tile(np.array([[u[0, -1]], [0.0], [0.0]]), chunk - width)])
+                pad = np.zeros((len(INPUTS), chunk - width))
+                pad[0] = u[0, -1]
+                u = np.hstack([u, pad])
+            u = np.vstack([u, np.arange(chunk)])
             try:
                 xf = np.asarray(self._sample_integrator(x0=state, p=p, u=u)["xf"])
             except RuntimeError as exc:
@@ -483,7 +516,7 @@ class Simulator:
             states = self._integrate_samples(state, cycle_inputs, p)
             force = np.asarray(
                 self.model.force.map(states.shape[1])(
-                    states, cycle_inputs[0:1], cycle_inputs[1:2], p
+                    states, cycle_inputs[0:1], cycle_inputs[3:4], p
                 )
             ).ravel()
             peaks = np.array([force.max(), force.min()])

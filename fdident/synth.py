@@ -1,7 +1,10 @@
 """Synthetic rig data from the model, with a documented noise model.
 
 For every run of a sine plan the damper is simulated to periodic steady state,
-then ``cycles`` further cycles are sampled at ``sample_rate``. The noise model:
+then ``cycles`` further cycles are sampled at ``sample_rate``. The motion is simulated at
+:data:`SIMULATION_RATE` or finer and sampled, so that the data are those of the continuous
+stroke and not of the fit's own discretisation at the sample rate (docs/model.md, "The
+velocity inside a sample"). The noise model:
 
 - force: Gaussian, standard deviation ``noise`` × the run's peak |force| [N];
 - displacement: Gaussian, standard deviation ``displacement_noise`` [m];
@@ -26,6 +29,9 @@ from fdident.plan import TestPlan
 from fdident.rig.traces import Run, Traces
 from fdident.simulate import Simulator
 
+#: The motion is simulated at least this finely [Hz] (an integer multiple of the sample rate).
+SIMULATION_RATE = 10000.0
+
 
 def synthesize(
     params: ParameterSet,
@@ -49,17 +55,23 @@ def synthesize(
     if cycles < 1 or sample_rate <= 0:
         raise ConfigError("cycles must be >= 1 and the sample rate positive")
     simulator = simulator or Simulator()
+    oversample = max(1, math.ceil(SIMULATION_RATE / sample_rate - 1e-9))
     rng = np.random.default_rng(seed)
     runs, skipped, offsets = [], [], {}
     for index, sine in enumerate(plan.runs):
         t = np.arange(0.0, cycles / sine.frequency + 0.5 / sample_rate, 1.0 / sample_rate)
         x = sine.amplitude * np.sin(2 * math.pi * sine.frequency * t)
+        fine = np.arange((t.size - 1) * oversample + 1) / (sample_rate * oversample)
         try:
-            result = simulator.run_measured(params, t, x, frequency=sine.frequency)
+            result = simulator.run_measured(
+                params, fine, sine.amplitude * np.sin(2 * math.pi * sine.frequency * fine),
+                frequency=sine.frequency,
+            )  # fmt: skip
         except StrokeError:
             skipped.append(sine.name)
             continue
-        force = result.force + rng.normal(0.0, noise * np.max(np.abs(result.force)), t.size)
+        clean = result.force[::oversample]
+        force = clean + rng.normal(0.0, noise * np.max(np.abs(clean)), t.size)
         offsets[sine.name] = (
             float(rng.uniform(-force_offset, force_offset)) if force_offset else 0.0
         )
@@ -110,7 +122,8 @@ def readme_text(params_source: str, plan_name: str, command: str, **settings) ->
     lines += [f"- {key.replace('_', ' ')}: {value}" for key, value in settings.items()]
     lines += [
         "- sign convention: rebound positive (displacement, velocity, force)",
-        "- force: damping force (gas force removed, Eq. 21)",
+        "- force: damping force (gas force removed, Eq. 21), the motion simulated at "
+        f"{SIMULATION_RATE:.0f} Hz or finer and sampled",
         "- velocity: central difference of the noisy displacement",
         "",
     ]

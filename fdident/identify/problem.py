@@ -27,7 +27,7 @@ from fdident.identify.radau import RadauMap
 from fdident.identify.scaling import ParameterScaling
 from fdident.model.damper import DamperModel
 from fdident.parameters import NAMES, ParameterSet
-from fdident.simulate import SimulationSettings, filter_displacement
+from fdident.simulate import SimulationSettings, filter_displacement, sample_inputs
 
 PRESSURE_BOUNDS = (1e-3, 60.0)  # node pressures [MPa]
 PINNED_FIRST_NODE_STATES = (0, 1, 2, 3)  # every state of a run's first node
@@ -93,10 +93,10 @@ class ShootingProblem:
             x = filter_displacement(t, np.asarray(run.displacement), s.input_cutoff)
             n_intervals = int(np.ceil((len(t) - 1) / L))
             dt = np.diff(t)
-            u = np.vstack([0.5 * (x[1:] + x[:-1]), np.diff(x) / dt, dt])
+            u = sample_inputs(t, x)
             pad = n_intervals * L - u.shape[1]
-            if pad:
-                u = np.hstack([u, np.tile(np.array([[x[-1]], [0.0], [0.0]]), pad)])
+            if pad:  # intervals of zero length change nothing
+                u = np.hstack([u, np.tile(np.array([[x[-1]], [0], [0], [0], [0]]), pad)])
             inputs.append(u)
             stride = 1
             if s.samples_per_cycle:
@@ -258,44 +258,52 @@ class ShootingProblem:
         residual = g[self.n_continuity :] + w[self.index_e]
         return self._measured + residual * self.force_scale, self._measured
 
-    def single_shooting(self, theta, offsets, starts: np.ndarray, jacobian: bool = True):
-        """Residuals (scaled, as ``e``) of every run simulated in one piece from ``starts``.
+    def single_shooting(self, theta, starts: np.ndarray, jacobian: bool = True):
+        """Residuals (scaled, as ``e``, without offsets) of every run simulated in one piece
+        from ``starts``, and with ``jacobian`` their derivative with respect to θ.
 
-        ``starts`` (n_x, n_runs) are the runs' first-node states (the pinned ones). Returns the
-        residuals and, with ``jacobian``, their derivative with respect to [θ, offsets].
+        ``starts`` (n_x, n_runs) are the runs' first-node states (the pinned ones). A run's
+        force offset o [N] would add o / ``force_scale`` to each of its residuals.
         """
-        n_x, L, n_f = self.model.n_states, self.samples_per_interval, self.n_free
+        n_x, L = self.model.n_states, self.samples_per_interval
         p = self.parameter_values(theta)
-        residual = np.empty(self.n_residuals)
-        jac = np.zeros((self.n_residuals, n_f + self.n_offsets)) if jacobian else None
-        slope = self.scaling.derivative(theta)
-        for members in self._run_groups().values():
-            n_samples = self.layouts[members[0]].n_nodes * L
-            inputs = np.hstack([self.inputs[:, self.layouts[i].first_node * L :][:, :n_samples]
-                                for i in members])  # fmt: skip
-            states, sens, _ = self.map.run(starts[:, members], inputs, p, jacobian)
-            for k, i in enumerate(members):
-                lay = self.layouts[i]
-                columns = k * n_samples + lay.residual_samples - 1
-                force, dfdx, dfdp = (np.asarray(a) for a in
-                                     self._force_sensitivity(states[:, columns], p))  # fmt: skip
-                offset = offsets[i] if self.n_offsets else 0.0
-                scaled = (force.ravel() + offset - lay.force) / self.force_scale
-                residual[lay.residual_slice] = scaled
-                if jacobian:
-                    dfdx = dfdx.reshape(-1, n_x)
-                    d_theta = np.einsum("ri,ird->rd", dfdx, sens[:, columns, n_x:])
-                    d_theta += dfdp.reshape(-1, n_f)
-                    jac[lay.residual_slice, :n_f] = d_theta * slope / self.force_scale
-                    if self.n_offsets:
-                        jac[lay.residual_slice, n_f + i] = 1.0 / self.force_scale
-        return residual, jac
+        lengths = [lay.n_nodes * L for lay in self.layouts]
+        states, sens, _ = self.map.run(starts, self.inputs, p, jacobian, lengths)
+        columns = self._residual_columns
+        force, dfdx, dfdp = (np.asarray(a) for a in
+                             self._force_sensitivity(states[:, columns], p))  # fmt: skip
+        residual = (force.ravel() - self._measured) / self.force_scale
+        if not jacobian:
+            return residual, None
+        jac = np.einsum("ri,ird->rd", dfdx.reshape(-1, n_x), sens[:, columns, n_x:])
+        jac += dfdp.reshape(-1, self.n_free)
+        return residual, jac * (self.scaling.derivative(theta) / self.force_scale)
 
-    def _run_groups(self) -> dict[int, list[int]]:
-        groups: dict[int, list[int]] = {}
-        for i, lay in enumerate(self.layouts):
-            groups.setdefault(lay.n_nodes, []).append(i)
-        return groups
+    def offsets_eliminated(self, theta, starts: np.ndarray, jacobian: bool = True):
+        """:meth:`single_shooting` with each run's force offset at its optimum for θ.
+
+        The offsets enter the residuals linearly, so the optimal one of a run is minus its
+        mean residual, and removing each run's mean (the projection P) leaves residuals that
+        depend on θ alone, with derivative P·∂r/∂θ (variable projection, Golub & Pereyra).
+        Returns the projected residuals and their θ-Jacobian (None without ``jacobian``).
+        """
+        residual, jac = self.single_shooting(theta, starts, jacobian)
+        return self.project(residual), None if jac is None else self.project(jac)
+
+    def project(self, rows: np.ndarray) -> np.ndarray:
+        """``rows`` (n_residuals, ...) with each run's mean removed (P; identity without
+        offsets)."""
+        return rows - self.run_means(rows)[self._residual_runs] if self.n_offsets else rows
+
+    def run_means(self, rows: np.ndarray) -> np.ndarray:
+        """Mean over each run's residual rows of ``rows`` (n_residuals, ...) -> (n_runs, ...)."""
+        sums = np.add.reduceat(rows, np.r_[0, self._splits()].astype(int), axis=0)
+        counts = np.asarray(self._lengths(), dtype=float)
+        return sums / counts.reshape(-1, *([1] * (rows.ndim - 1)))
+
+    def pinned_starts(self, w: np.ndarray) -> np.ndarray:
+        """The runs' pinned first-node states in ``w``, (n_x, n_runs)."""
+        return w[self.first_node_indices()].reshape(len(self.layouts), self.model.n_states).T
 
     def _force_sensitivity(self, states, p):
         n = states.shape[1]
@@ -374,36 +382,37 @@ class ShootingProblem:
         rest until both force peaks change by less than ``steady_tolerance`` [N]. Runs of
         equal length are simulated together, in parallel.
         """
-        p, L, n_x = self.parameter_values(theta), self.samples_per_interval, self.model.n_states
+        p, L = self.parameter_values(theta), self.samples_per_interval
         state0 = self.model.initial_state(ParameterSet(dict(zip(NAMES, p, strict=True))))
-        groups: dict[tuple[int, int], list[int]] = {}
-        for index, (run, lay) in enumerate(zip(self.runs, self.layouts, strict=True)):
-            t = np.asarray(run.time)
-            n_cycle = max(int(np.searchsorted(t, t[0] + 1.0 / run.frequency)), 2)
-            groups.setdefault((min(n_cycle, lay.n_nodes * L), lay.n_nodes), []).append(index)
-        out = [None] * len(self.runs)
-        for (n_cycle, n_nodes), members in groups.items():
-            inputs = [self.inputs[:, self.layouts[i].first_node * L :][:, : n_nodes * L]
-                      for i in members]  # fmt: skip
-            x = np.tile(state0[:, None], len(members))
-            cycle_inputs = np.hstack([u[:, :n_cycle] for u in inputs])
-            previous = None
-            for _ in range(max_cycles):
-                states = self.map.run(x, cycle_inputs, p, sensitivities=False)[0]
-                force = self._forces(states, p).reshape(len(members), n_cycle)
-                peaks = np.stack([force.max(axis=1), force.min(axis=1)])
-                x = states.reshape(n_x, len(members), n_cycle)[:, :, -1]
-                if previous is not None and np.all(np.abs(peaks - previous) < steady_tolerance):
+        lengths = np.array([lay.n_nodes * L for lay in self.layouts])
+        first = np.concatenate([[0], np.cumsum(lengths)])
+        cycle = np.array([
+            min(max(int(np.searchsorted(run.time, run.time[0] + 1.0 / run.frequency)), 2), n)
+            for run, n in zip(self.runs, lengths, strict=True)
+        ])  # fmt: skip
+        x = np.tile(state0[:, None], len(self.runs))
+        active, previous = np.arange(len(self.runs)), None
+        for _ in range(max_cycles):
+            inputs = np.hstack([self.inputs[:, first[i] : first[i] + cycle[i]] for i in active])
+            states = self.map.run(x[:, active], inputs, p, False, cycle[active])[0]
+            ends = np.cumsum(cycle[active])
+            x[:, active] = states[:, ends - 1]
+            force = np.split(self._forces(states, p), ends[:-1])
+            peaks = np.array([[f.max(), f.min()] for f in force])
+            if previous is not None:
+                settled = np.all(np.abs(peaks - previous) < steady_tolerance, axis=1)
+                active, peaks = active[~settled], peaks[~settled]
+                if not active.size:
                     break
-                previous = peaks
-            else:
-                names = ", ".join(self.runs[i].name for i in members)
-                raise FitError(f"{names}: the start did not settle within {max_cycles} cycles")
-            states = self.map.run(x, np.hstack(inputs), p, sensitivities=False)[0]
-            states = states.reshape(n_x, len(members), n_nodes * L)
-            for k, i in enumerate(members):
-                run_states = np.hstack([x[:, k : k + 1], states[:, k, :]])
-                out[i] = (run_states, self._forces(run_states, p))
+            previous = peaks
+        else:
+            names = ", ".join(self.runs[i].name for i in active)
+            raise FitError(f"{names}: the start did not settle within {max_cycles} cycles")
+        states = self.map.run(x, self.inputs, p, False, lengths)[0]
+        out = []
+        for k in range(len(self.runs)):
+            run_states = np.hstack([x[:, k : k + 1], states[:, first[k] : first[k + 1]]])
+            out.append((run_states, self._forces(run_states, p)))
         return out
 
     def _forces(self, states: np.ndarray, p: np.ndarray) -> np.ndarray:

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import ctypes
 from concurrent.futures import ThreadPoolExecutor
+from functools import cache
 from importlib.resources import files
 
 import casadi as ca
@@ -36,6 +37,7 @@ import numpy as np
 
 from fdident.identify.compile import shared_library
 from fdident.model.damper import DamperModel
+from fdident.simulate import INPUTS
 
 #: Radau IIA, 2 stages: c = (1/3, 1).
 RADAU_A = np.array([[5.0 / 12.0, -1.0 / 12.0], [3.0 / 4.0, 1.0 / 4.0]])
@@ -79,7 +81,8 @@ class RadauMap:
     def _element_functions(self) -> list[ca.Function]:
         m, n_x = self.model, self.n_x
         stages, x_in = ca.SX.sym("X", 2 * n_x), ca.SX.sym("x_in", n_x)
-        u, p, h = ca.SX.sym("u", 3), m.p, ca.SX.sym("h")
+        # Element input: x at the sample's midpoint, the velocity at each stage time, dt.
+        u, p, h = ca.SX.sym("u", 4), m.p, ca.SX.sym("h")
         stage = [stages[i * n_x : (i + 1) * n_x] for i in range(2)]
         # Conservation form (DamperModel.storage/flux): Q(X_i) − Q(x_in) = h·Σ a_ij·b(X_j),
         # scaled by the storage Jacobian at x_in so that G is in state units. Through the
@@ -87,7 +90,7 @@ class RadauMap:
         # then has folds in G (no root near the path) that this form does not.
         q_in = m.storage(x_in, u[0], p)
         scale = ca.jacobian(q_in, x_in)
-        b = [u[2] * m.flux(stage[i], u[0], u[1], p) for i in range(2)]
+        b = [u[3] * m.flux(stage[i], u[0], u[1 + i], p) for i in range(2)]
         a = RADAU_A
         g = ca.vertcat(*[
             ca.solve(scale, m.storage(stage[i], u[0], p) - q_in
@@ -111,54 +114,65 @@ class RadauMap:
         driver = files("fdident.identify").joinpath("radau_map.c").read_text()
         return generator.dump() + "\n" + defines + driver
 
-    def run(self, x0: np.ndarray, inputs: np.ndarray, p, sensitivities: bool = True):
-        """Integrate chains of equal length.
+    def run(self, x0: np.ndarray, inputs: np.ndarray, p, sensitivities: bool = True,
+            lengths=None):  # fmt: skip
+        """Integrate chains of samples.
 
         Parameters
         ----------
         x0
             (n_x, n_chains) start states.
         inputs
-            (3, n_chains · n_samples) sample inputs, chain after chain.
+            (5, total samples) sample inputs, chain after chain
+            (:func:`fdident.simulate.sample_inputs`).
         p
             Full model parameter vector.
         sensitivities
             Also return dx/d[x0, p_free] per sample.
+        lengths
+            Samples of each chain (default: all chains of equal length).
 
         Returns
         -------
-        states (n_x, n_chains · n_samples), sensitivities (n_x, n_chains · n_samples,
-        n_x + n_free) or None, and the largest stage residual per sample.
+        states (n_x, total samples), sensitivities (n_x, total samples, n_x + n_free) or None,
+        and the largest stage residual per sample.
         """
         x0 = np.ascontiguousarray(np.asarray(x0, dtype=float).T)  # (chains, n_x)
         n_chains = x0.shape[0]
-        u = np.ascontiguousarray(np.asarray(inputs, dtype=float).T)  # (samples, 3)
-        n_samples = u.shape[0] // max(n_chains, 1)
+        u = np.ascontiguousarray(np.asarray(inputs, dtype=float).T)  # (samples, 5)
+        if u.shape[1] != len(INPUTS):
+            raise ValueError(f"sample inputs need {len(INPUTS)} rows {INPUTS}, got {u.shape[1]}")
+        if lengths is None:
+            lengths = np.full(n_chains, u.shape[0] // max(n_chains, 1))
+        first = np.concatenate([[0], np.cumsum(lengths, dtype=np.int64)])
+        if first.size != n_chains + 1 or first[-1] != u.shape[0]:
+            raise ValueError(f"chain lengths {list(lengths)} do not add up to {u.shape[0]} inputs")
         p = np.ascontiguousarray(np.asarray(p, dtype=float).ravel())
-        total = n_chains * n_samples
+        total = int(first[-1])
         states = np.empty((total, self.n_x))
         sens = np.empty((total, self.n_directions, self.n_x)) if sensitivities else None
         residual = np.empty(total)
-        bounds = np.linspace(0, n_chains, min(self.threads, max(n_chains, 1)) + 1).astype(int)
+        # Chains are shared out on the threads in contiguous blocks of about equal samples.
+        shares = min(self.threads, n_chains)
+        cuts = np.searchsorted(first, np.linspace(0, total, shares + 1)[1:-1])
+        bounds = np.unique(np.concatenate([[0], cuts, [n_chains]]))
         stats = [np.zeros(2, dtype=np.int64) for _ in bounds[:-1]]
 
         def chunk(i):
             lo, hi = bounds[i], bounds[i + 1]
-            rows = slice(lo * n_samples, hi * n_samples)
             status = self._lib.radau_map(
-                ctypes.c_int(hi - lo), ctypes.c_int(n_samples),
-                x0[lo:hi].ctypes.data_as(_DOUBLE_P), u[rows].ctypes.data_as(_DOUBLE_P),
-                p.ctypes.data_as(_DOUBLE_P), states[rows].ctypes.data_as(_DOUBLE_P),
-                None if sens is None else sens[rows].ctypes.data_as(_DOUBLE_P),
-                residual[rows].ctypes.data_as(_DOUBLE_P),
+                ctypes.c_int(hi - lo), first[lo:].ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)),
+                x0[lo:].ctypes.data_as(_DOUBLE_P), u.ctypes.data_as(_DOUBLE_P),
+                p.ctypes.data_as(_DOUBLE_P), states.ctypes.data_as(_DOUBLE_P),
+                None if sens is None else sens.ctypes.data_as(_DOUBLE_P),
+                residual.ctypes.data_as(_DOUBLE_P),
                 stats[i].ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)),
             )  # fmt: skip
             if status != 0:
                 raise MemoryError("the sample map could not allocate its work space")
 
         if len(bounds) > 2:
-            with ThreadPoolExecutor(len(bounds) - 1) as pool:
-                list(pool.map(chunk, range(len(bounds) - 1)))
+            list(_thread_pool(self.threads).map(chunk, range(len(bounds) - 1)))
         elif n_chains:
             chunk(0)
         counts = np.sum(stats, axis=0) if stats else np.zeros(2)
@@ -166,3 +180,9 @@ class RadauMap:
         self.stats["restarts"] += int(counts[1])
         out_sens = None if sens is None else sens.transpose(2, 0, 1)
         return states.T, out_sens, residual
+
+
+@cache
+def _thread_pool(threads: int) -> ThreadPoolExecutor:
+    """Worker threads shared by every map, started once (per call they cost ~5 ms each)."""
+    return ThreadPoolExecutor(threads, thread_name_prefix="radau-map")

@@ -1,7 +1,9 @@
 /* The fit's sample map: Radau IIA elements solved to convergence, with sensitivities.
  *
  * Appended by fdident.identify.radau to the CasADi-generated C of three SX functions of one
- * element, G(X; x_in, u, p, h) = X - x_in.[1;1] - h.(A (x) I).[f(X1); f(X2)]:
+ * element, G(X; x_in, u, p, h) = X - x_in.[1;1] - h.(A (x) I).[f(X1); f(X2)], with the element
+ * input u = (x_mid, v(t_1), v(t_2), dt) (velocity at the stage times; radau_map() builds it
+ * from the sample's cubic Hermite interpolant):
  *   radau_g   (X, x_in, u, p, h) -> G                 (NS)
  *   radau_gj  (X, x_in, u, p, h) -> G, dG/dX          (NS, NS x NS column-major)
  *   radau_gp  (X, x_in, u, p, h) -> dG/dp_free        (NS x NF column-major)
@@ -22,6 +24,8 @@
 #include <string.h>
 
 #define ND (NX + NF)
+#define NU 5 /* sample inputs: x_mid, v_mean, v_start, v_end, dt */
+static const double STAGE_C[2] = {1.0 / 3.0, 1.0};
 #define TOL_G 1e-10     /* converged: max |G| [MPa, cm^3] */
 #define MAX_NEWTON 100
 #define MIN_ALPHA 1e-10
@@ -183,12 +187,25 @@ static void element_derivatives(Work *wk, const double *X, const double *xin, do
   }
 }
 
-/* Integrate n_runs chains: chain k starts at x0[k] and takes n_samples samples with inputs
- * u[(k n_samples + s) 3 ...]. Writes states (NX per sample), optionally sens (NX x ND
- * column-major per sample, d x / d [x0, p_free]) and the largest element residual per sample.
- * stats[0] += Newton iterations, stats[1] += restarts. Returns 0, or -1 if out of memory. */
-int radau_map(int n_runs, int n_samples, const double *x0, const double *u, const double *p,
-              double *states, double *sens, double *residual, long long *stats) {
+/* The input of element e of a sample us = (x_mid, v_mean, v_start, v_end, dt): x_mid, the
+ * velocity of the sample's cubic Hermite interpolant at the element's two stage times
+ * (tau = (e + c_i) / NE of the sample), dt. */
+static void element_input(double *ue, const double *us, int e) {
+  ue[0] = us[0], ue[3] = us[4];
+  for (int i = 0; i < 2; ++i) {
+    double t = (e + STAGE_C[i]) / NE;
+    ue[1 + i] = us[1] * 6.0 * t * (1.0 - t) + us[2] * (1.0 - 4.0 * t + 3.0 * t * t) +
+                us[3] * (3.0 * t * t - 2.0 * t);
+  }
+}
+
+/* Integrate n_runs chains: chain k starts at x0[k] and takes the samples first[k] to
+ * first[k+1] - 1, with inputs u[3 sample ...]. Writes states (NX per sample), optionally sens
+ * (NX x ND column-major per sample, d x / d [x0, p_free]) and the largest element residual per
+ * sample. stats[0] += Newton iterations, stats[1] += restarts. Returns 0, or -1 if out of
+ * memory. */
+int radau_map(int n_runs, const long long *first, const double *x0, const double *u,
+              const double *p, double *states, double *sens, double *residual, long long *stats) {
   casadi_int sz_arg, sz_res, sz_iw, sz_w, n_iw = 0, n_w = 0;
   radau_g_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
   n_iw = sz_iw > n_iw ? sz_iw : n_iw, n_w = sz_w > n_w ? sz_w : n_w;
@@ -212,11 +229,12 @@ int radau_map(int n_runs, int n_samples, const double *x0, const double *u, cons
     memset(inc, 0, sizeof inc);
     memset(S, 0, sizeof S);
     for (int i = 0; i < NX; ++i) S[i + NX * i] = 1.0;
-    for (int s = 0; s < n_samples; ++s) {
-      long long sample = (long long)k * n_samples + s;
-      wk.u = u + 3 * sample;
+    for (long long sample = first[k]; sample < first[k + 1]; ++sample) {
+      double ue[4];
+      wk.u = ue;
       double worst = 0.0;
       for (int e = 0; e < NE; ++e) {
+        element_input(ue, u + NU * sample, e);
         for (int i = 0; i < NS; ++i) X[i] = x[i % NX] + inc[i];
         double r = solve_element(&wk, X, x, h, 0, &iterations, &restarts);
         if (isnan(r) || r > worst) worst = isnan(worst) ? worst : r;

@@ -17,6 +17,7 @@ from fdident.identify.result import FitResult
 from fdident.identify.uncertainty import analyse
 from fdident.model.damper import ModelOptions
 from fdident.parameters import SPECS, ParameterSet, read_yaml_mapping
+from fdident.rig.signals import decimate_run
 
 HESSIANS = ("gauss-newton", "limited-memory")
 SOLVERS = ("trust-region", "ipopt")
@@ -51,6 +52,11 @@ class FitSettings:
     interval
         Shooting-interval length [s], rounded to whole samples and at least 20 of them (the
         first interval of each run is burn-in, without residuals).
+    model_rate
+        Highest sampling rate the model is run at [Hz]: a record sampled faster is
+        low-passed and decimated by the largest whole factor that stays at or above it
+        (:func:`fdident.rig.signals.decimate_run`), so that the fit's cost grows with the
+        test's duration, not with the rig's sampling rate (0 = every sample).
     samples_per_cycle
         Residual budget per cycle: residuals at every k-th sample so that about this many
         remain per cycle (0 = every sample). The integration always uses every sample.
@@ -87,6 +93,7 @@ class FitSettings:
     """
 
     interval: float = 0.02
+    model_rate: float = 2000.0
     samples_per_cycle: int = 0
     force_offset: bool = True
     input_cutoff: float = 100.0
@@ -113,6 +120,8 @@ class FitSettings:
             raise ConfigError("elements_per_sample must be >= 1")
         if not self.interval > 0:
             raise ConfigError(f"interval must be positive, got {self.interval!r}")
+        if not self.model_rate >= 0:
+            raise ConfigError(f"model_rate must be >= 0 Hz, got {self.model_rate!r}")
         ModelOptions.from_mapping(self.model_options)
         return self
 
@@ -172,6 +181,9 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
         raise FitError("no runs to fit")
     started = time.perf_counter()
     say = message or (lambda text: None)
+    runs, decimated = _at_model_rate(runs, settings.model_rate)
+    if decimated:
+        say(f"{decimated}; the fit runs at the decimated rate (FitSettings.model_rate)")
     problem = ShootingProblem(runs, start, free, settings, progress=say)
     solve = _trust_region if settings.solver == "trust-region" else _ipopt
     w, status, success, iterations, initial_cost, final_cost = solve(
@@ -209,7 +221,7 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
             f"the sample map's Newton iteration did not converge at every sample of the "
             f"solution (largest residual {newton:.2g}): the fit is not trustworthy"
         )
-    return FitResult.from_solution(
+    result = FitResult.from_solution(
         problem=problem,
         w=w,
         analysis=analysis,
@@ -221,6 +233,25 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
         wall_time=time.perf_counter() - started,
         settings=settings,
     )
+    if decimated:
+        result.provenance["decimated"] = decimated
+    return result
+
+
+def _at_model_rate(runs: list, model_rate: float) -> tuple[list, str]:
+    """The runs decimated to at most ``model_rate`` [Hz] and a line saying what was done."""
+    if not model_rate:
+        return runs, ""
+    factors = [max(1, int(1.0 / (run.sample_time * model_rate) + 1e-9)) for run in runs]
+    if max(factors) == 1:
+        return runs, ""
+    fast = [(run, k) for run, k in zip(runs, factors, strict=True) if k > 1]
+    rates = ", ".join(sorted({f"{1.0 / run.sample_time:.0f}" for run, _ in fast}))
+    by = ", ".join(sorted({str(k) for _, k in fast}))
+    text = (
+        f"{len(fast)} of {len(runs)} records sampled at {rates} Hz low-passed and decimated by {by}"
+    )
+    return [decimate_run(run, k) for run, k in zip(runs, factors, strict=True)], text
 
 
 def _ipopt(problem: ShootingProblem, settings: FitSettings, progress, say, log_file):
@@ -257,21 +288,38 @@ def _ipopt(problem: ShootingProblem, settings: FitSettings, progress, say, log_f
             float(solution["f"]))  # fmt: skip
 
 
-def _trust_region(problem: ShootingProblem, settings: FitSettings, progress, say, log_file):
+def solve_with_fixed(problem: ShootingProblem, theta0: np.ndarray, fixed, settings: FitSettings,
+                     say=None) -> tuple[np.ndarray, float, bool, int]:  # fmt: skip
+    """The trust-region solve of a built problem from ``theta0`` with ``theta[fixed]`` held
+    at ``theta0[fixed]`` (re-pinning and restarts as in a fit; no covariance, no adequacy).
+
+    For profile likelihoods: one problem (one compiled map) serves every point. Returns θ
+    (full length), the final cost ½‖e‖² with the offsets at their optimum, success and the
+    number of Jacobians.
+    """
+    w, _, success, iterations, _, cost = _trust_region(
+        problem, settings, None, say or (lambda text: None), None, theta0, fixed
+    )
+    return w[problem.index_theta], cost, success, iterations
+
+
+def _trust_region(problem: ShootingProblem, settings: FitSettings, progress, say, log_file,
+                  theta0=None, fixed=()):  # fmt: skip
     """Single shooting of every run from its pinned periodic start, solved by scipy's
     trust-region reflective least squares with the sample map's exact sensitivities.
 
     Between solves each run's start is re-simulated at the fitted parameters (as for IPOPT).
     The result is returned as the lifted problem's w (nodes and residuals simulated), so the
     covariance and the report are those of the multiple-shooting problem at that point.
+    ``theta0`` (default 0: the start) and ``fixed`` (indices held at ``theta0``): see
+    :func:`solve_with_fixed`.
     """
-    n_x, n_runs = problem.model.n_states, len(problem.layouts)
     pinned = problem.first_node_indices()
-    theta, offsets, iterations, pinned_at = np.zeros(problem.n_free), None, 0, None
-    low_theta, high_theta = problem.scaling.bounds()
-    peak = max(float(np.max(np.abs(lay.force))) for lay in problem.layouts)
-    low = np.concatenate([low_theta, np.full(problem.n_offsets, -peak)])
-    high = np.concatenate([high_theta, np.full(problem.n_offsets, peak)])
+    theta = np.zeros(problem.n_free) if theta0 is None else np.array(theta0, dtype=float)
+    free = np.ones(problem.n_free, dtype=bool)
+    free[list(fixed)] = False
+    iterations, pinned_at = 0, None
+    low, high = (bound[free] for bound in problem.scaling.bounds())
     counter = _Counter(progress, log_file)
     previous = cost = math.inf  # so that the first solve is always followed by a restart
     for attempt in range(MAX_TRUST_REGION_SOLVES):
@@ -280,7 +328,6 @@ def _trust_region(problem: ShootingProblem, settings: FitSettings, progress, say
         w0 = problem.initial_guess(theta)
         if attempt == 0:
             initial_cost = 0.5 * float(np.sum(w0[problem.index_e] ** 2))
-            offsets = w0[problem.index_offsets]
         else:
             moved = float(np.max(np.abs(w0[pinned] - pinned_at)))
             if moved < REPIN_TOLERANCE and previous - cost <= RESTART_TOLERANCE * cost:
@@ -288,23 +335,14 @@ def _trust_region(problem: ShootingProblem, settings: FitSettings, progress, say
             say(f"restarting from the fit: first nodes re-pinned (moved {moved:.2g}), cost "
                 f"{previous:.8g} -> {cost:.8g}")  # fmt: skip
         pinned_at = w0[pinned]
-        starts = pinned_at.reshape(n_runs, n_x).T
-
-        def residual(z, starts=starts, n_f=problem.n_free):
-            return problem.single_shooting(z[:n_f], z[n_f:], starts, jacobian=False)[0]
-
-        def jacobian(z, starts=starts, n_f=problem.n_free):
-            r, jac = problem.single_shooting(z[:n_f], z[n_f:], starts)
-            counter(0.5 * float(r @ r), z)
-            return jac
-
-        z0 = np.clip(np.concatenate([theta, offsets]), low, high)
-        result = least_squares(residual, z0, jac=jacobian, bounds=(low, high), method="trf",
-                               x_scale="jac", ftol=settings.step_tolerance,
-                               xtol=settings.step_tolerance, gtol=settings.step_tolerance,
+        shooting = _SingleShooting(problem, problem.pinned_starts(w0), counter, theta, free)
+        tol = settings.step_tolerance
+        result = least_squares(shooting.residual, np.clip(theta[free], low, high),
+                               jac=shooting.jacobian, bounds=(low, high), method="trf",
+                               x_scale="jac", ftol=tol, xtol=tol, gtol=tol,
                                max_nfev=settings.max_iter)  # fmt: skip
         iterations += int(result.njev)
-        theta, offsets = result.x[: problem.n_free], result.x[problem.n_free :]
+        theta = shooting.full(result.x)
         previous, cost = cost, float(result.cost)
         say(f"trust region: {result.message} (status {result.status}, {result.nfev} evaluations)")
         w0 = None  # simulated before this solve, stale now
@@ -314,13 +352,40 @@ def _trust_region(problem: ShootingProblem, settings: FitSettings, progress, say
     else:
         success = False  # still moving after MAX_TRUST_REGION_SOLVES solves
         result.message = f"still improving after {MAX_TRUST_REGION_SOLVES} restarts"
+    # Simulated at θ, with each run's offset at its optimum and the residuals that follow.
     w = problem.initial_guess(theta) if w0 is None else w0
-    w[problem.index_offsets] = offsets
-    g = problem.evaluate(w, jacobian=False)[0]
-    w[problem.index_e] += g[problem.n_continuity :]  # residuals with the fitted offsets
     status = "Solve_Succeeded" if success else f"Not_Converged ({result.message})"
     final_cost = 0.5 * float(np.sum(w[problem.index_e] ** 2))
     return w, status, success, iterations, initial_cost, final_cost
+
+
+class _SingleShooting:
+    """The trust region's residuals and Jacobian: every run shot from its pinned start, the
+    offsets eliminated (:meth:`ShootingProblem.offsets_eliminated`), so that the solver sees
+    the free parameters only and the least-squares problem is the same. The Jacobian comes
+    with each residual: most trial points are accepted, and then it is asked for. The
+    solver's z are the entries ``free`` of θ; the others stay as in ``theta``."""
+
+    def __init__(self, problem: ShootingProblem, starts: np.ndarray, counter, theta, free):
+        self.problem, self.starts, self.counter = problem, starts, counter
+        self.theta, self.free = np.array(theta, dtype=float), free
+        self.z = self.r = self.jac = None
+
+    def full(self, z: np.ndarray) -> np.ndarray:
+        theta = self.theta.copy()
+        theta[self.free] = z
+        return theta
+
+    def residual(self, z: np.ndarray) -> np.ndarray:
+        self.r, jac = self.problem.offsets_eliminated(self.full(z), self.starts)
+        self.jac, self.z = jac[:, self.free], z.copy()
+        return self.r
+
+    def jacobian(self, z: np.ndarray) -> np.ndarray:
+        if self.z is None or not np.array_equal(z, self.z):
+            self.residual(z)
+        self.counter(0.5 * float(self.r @ self.r), z)
+        return self.jac
 
 
 class _Counter:

@@ -1,11 +1,17 @@
-"""Covariance, confidence intervals and identifiability from the Gauss-Newton KKT system.
+"""Covariance, confidence intervals and identifiability at the solution of a fit.
 
-At the solution w* of the lifted problem min ½‖e‖² s.t. c(w) = 0, a perturbation δ
-of the measured forces (scaled residual rows) moves the solution by
-dw = (K⁻¹)_{w,c}·δ with K = [[H, Aᵀ], [A, 0]], H = diag(0, I_e), A = ∂c/∂w. With
-δ ~ N(0, s²·I) and s² = ‖e‖²/(m − n_estimated) the covariance of the estimated
-variables is s²·(K⁻¹)_{w,res}(K⁻¹)_{res,w}. The node states of every run (its
-initial state included) are estimated too and are counted in the degrees of freedom.
+Every run's first node is pinned and the continuity conditions hold at the solution, so the
+covariance of the lifted problem's KKT system equals that of single shooting from the pinned
+starts: with J = ∂r/∂θ of the scaled residuals r and the offsets o eliminated (each enters
+its run's rows as o / force_scale; Schur complement = the run means removed, J_P = P·J),
+
+    Cov(θ) = s²·(J_Pᵀ·J_P)⁻¹,   Var(o_i) = s²·(force_scale² / n_i + m_iᵀ·(J_PᵀJ_P)⁻¹·m_i),
+
+with m_i = force_scale · (mean of J over run i's rows) and s² = ‖r‖² / (m − n_estimated).
+The node states of every run (its initial state included) are counted in the degrees of
+freedom. A combination whose information is lost in double precision (smallest singular
+value of the column-equilibrated J_P below RANK_TOLERANCE times its largest) makes the fit
+"unresolved": no finite interval is reported for it.
 """
 
 from __future__ import annotations
@@ -13,12 +19,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
 from scipy import stats
-from scipy.sparse.linalg import splu
 
 CORRELATION_WARNING = 0.95
 BOUND_MARGIN = 1e-3  # fraction of the θ range that counts as "at the bound"
+RANK_TOLERANCE = 1e-8  # σ_min / σ_max of the equilibrated Jacobian: numerically singular
 
 
 @dataclass
@@ -39,33 +44,31 @@ class Uncertainty:
 
 def analyse(problem, w: np.ndarray) -> Uncertainty:
     """Covariance of the free parameters and offsets at the solution ``w``."""
-    # Pinned variables (lower = upper bound) are constants, not unknowns: drop their columns.
-    keep = np.setdiff1d(np.arange(problem.n_w), getattr(problem, "pinned", []))
-    A = problem.jacobian(w)[:, keep]
-    n_w, n_g = keep.size, A.shape[0]
-    h = np.zeros(problem.n_w)
-    h[problem.index_e] = 1.0
-    K = sp.bmat([[sp.diags(h[keep]), A.T], [A, None]], format="csc")
+    theta = w[problem.index_theta]
+    _, jac = problem.single_shooting(theta, problem.pinned_starts(w))
     e = w[problem.index_e]
     n_estimated = problem.n_free + problem.n_offsets + problem.model.n_states * len(problem.layouts)
     dof = max(problem.n_residuals - n_estimated, 1)
     s2 = float(e @ e) / dof
-    n_est = problem.n_free + problem.n_offsets
-    residual_rows = slice(n_w + problem.n_continuity, n_w + n_g)
-    try:
-        lu = splu(K)
-        rhs = np.zeros((K.shape[0], n_est))
-        rhs[np.arange(n_est), np.arange(n_est)] = 1.0  # θ and offsets come first (never pinned)
-        Z = lu.solve(rhs)[residual_rows]
-        cov = s2 * (Z.T @ Z)
-        resolved = bool(np.all(np.isfinite(cov)))
-    except RuntimeError:  # singular KKT matrix: some combination is not determined at all
-        cov, resolved = np.full((n_est, n_est), np.nan), False
-    cov_theta = cov[: problem.n_free, : problem.n_free]
+    projected = problem.project(jac)
+    norms = np.linalg.norm(projected, axis=0)
+    _, sigma, vt = np.linalg.svd(projected / np.where(norms > 0, norms, 1.0),
+                                 full_matrices=False)  # fmt: skip
+    resolved = bool(np.all(norms > 0) and sigma[-1] > RANK_TOLERANCE * sigma[0])
+    if resolved:
+        inverse = (vt.T / sigma**2) @ vt / np.outer(norms, norms)  # (J_Pᵀ J_P)⁻¹
+        cov_theta = s2 * inverse
+    else:
+        inverse = cov_theta = np.full((problem.n_free, problem.n_free), np.nan)
     se_theta = np.sqrt(np.clip(np.diag(cov_theta), 0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov_theta / np.outer(se_theta, se_theta)
-    se_offsets = np.sqrt(np.clip(np.diag(cov)[problem.n_free :], 0, None))
+    se_offsets = np.zeros(problem.n_offsets)
+    if problem.n_offsets:
+        m = problem.force_scale * problem.run_means(jac)
+        counts = np.asarray([len(lay.residual_samples) for lay in problem.layouts], dtype=float)
+        variance = problem.force_scale**2 / counts + np.einsum("if,fg,ig->i", m, inverse, m)
+        se_offsets = np.sqrt(s2 * np.clip(variance, 0, None))
     result = Uncertainty(s2, dof, cov_theta, se_theta, corr, se_offsets, resolved=resolved)
     _identifiability(problem, w, result)
     return result
@@ -88,7 +91,9 @@ def _identifiability(problem, w: np.ndarray, u: Uncertainty) -> None:
             u.at_bound.append(name)
             u.warnings.append(f"{name} ended at or near its bound: its interval is not reliable")
     if not u.resolved:
-        u.warnings.append("the KKT matrix is singular: some parameter combination is undetermined")
+        u.warnings.append(
+            "the information matrix is singular: some parameter combination is undetermined"
+        )
         return
     for i in range(len(names)):
         for j in range(i + 1, len(names)):

@@ -1,14 +1,15 @@
 """Signal helpers shared by validation and analysis: derivative, cycles, frequency, amplitude,
-peak velocity.
+peak velocity, decimation.
 
 Pure functions on numpy arrays (SI units).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.signal import butter, sosfiltfilt
 
 #: Savitzky-Golay derivative: polynomial order and the window as a fraction of the period.
 DERIVATIVE_POLYORDER = 3
@@ -258,3 +259,18 @@ def estimate_peak_velocity(
     return harmonic_peak(
         time[rows], signal[rows], shown, derivative=velocity is None, harmonics=harmonics
     )
+
+
+def decimate_run(run, factor: int):
+    """``run`` at every ``factor``-th sample, each channel low-passed first so that nothing
+    above the new Nyquist frequency folds back: zero-phase Butterworth of order 8 at 0.8 ×
+    the new Nyquist frequency (maximally flat, so the passband gain is 1: a Chebyshev
+    filter's 0.05 dB ripple would scale the force by 1 %). ``factor`` 1 returns ``run``."""
+    if factor <= 1:
+        return run
+    sos = butter(8, 0.8 / factor, output="sos")
+    channels = {
+        name: sosfiltfilt(sos, np.asarray(getattr(run, name)), padtype="odd")[::factor]
+        for name in ("displacement", "velocity", "force")
+    }
+    return replace(run, time=np.asarray(run.time)[::factor], **channels)

@@ -6,12 +6,15 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 import yaml
+from scipy.sparse.linalg import splu
 
 from fdident.cli import main
 from fdident.errors import ConfigError, ConvergenceError, FitError
 from fdident.identify import FitSettings, fit
 from fdident.identify.problem import ShootingProblem
+from fdident.identify.uncertainty import analyse
 from fdident.parameters import SPECS, load_parameters, save_parameters
 from fdident.plan import TestPlan
 from fdident.rig import Traces, write_measurements
@@ -52,17 +55,85 @@ def test_sensitivities_match_finite_differences(small_traces, fd_truth):
         exact = jac[:, [column]].toarray().ravel()
         assert np.max(np.abs(finite - exact)) <= 1e-5 * max(1.0, np.max(np.abs(finite)))
     assert np.allclose(problem.evaluate(w0)[0], g(w0), atol=1e-12)
-    starts = w0[problem.first_node_indices()].reshape(len(problem.layouts), -1).T
-    z = np.concatenate([w0[problem.index_theta], w0[problem.index_offsets]])
-    _, jac_ss = problem.single_shooting(z[: problem.n_free], z[problem.n_free :], starts)
-    for column in range(z.size):
-        up, down = z.copy(), z.copy()
+    starts = problem.pinned_starts(w0)
+    theta = w0[problem.index_theta]
+    _, jac_ss = problem.single_shooting(theta, starts)
+    for column in range(theta.size):
+        up, down = theta.copy(), theta.copy()
         up[column] += 1e-6
         down[column] -= 1e-6
-        r_up = problem.single_shooting(up[:3], up[3:], starts, jacobian=False)[0]
-        r_down = problem.single_shooting(down[:3], down[3:], starts, jacobian=False)[0]
+        r_up = problem.single_shooting(up, starts, jacobian=False)[0]
+        r_down = problem.single_shooting(down, starts, jacobian=False)[0]
         finite = (r_up - r_down) / 2e-6
         assert np.max(np.abs(finite - jac_ss[:, column])) <= 1e-5 * max(1.0, np.abs(finite).max())
+
+
+def lifted_covariance(problem, w, s2):
+    """Reference: the covariance of θ and offsets from the lifted problem's sparse KKT system
+    K = [[diag(0, I_e), Aᵀ], [A, 0]] (pinned first nodes dropped): s²·(K⁻¹)_{w,res}(K⁻¹)_{res,w}."""
+    keep = np.setdiff1d(np.arange(problem.n_w), problem.pinned)
+    A = problem.jacobian(w)[:, keep]
+    h = np.zeros(problem.n_w)
+    h[problem.index_e] = 1.0
+    K = sp.bmat([[sp.diags(h[keep]), A.T], [A, None]], format="csc")
+    n_est = problem.n_free + problem.n_offsets
+    rhs = np.zeros((K.shape[0], n_est))
+    rhs[np.arange(n_est), np.arange(n_est)] = 1.0
+    Z = splu(K).solve(rhs)[keep.size + problem.n_continuity :]
+    return s2 * (Z.T @ Z)
+
+
+def test_condensed_covariance_equals_the_lifted_kkt_covariance(small_traces, fd_truth):
+    """The dense covariance (offsets eliminated, single shooting from the pinned starts) is
+    the one of the lifted multiple-shooting KKT system, parameters and offsets alike."""
+    free = ["g_PVR", "A_CO", "p_FD_crack"]
+    problem = ShootingProblem(list(small_traces), fd_truth, free, FitSettings())
+    w = problem.initial_guess(np.array([0.1, -0.1, 0.05]))
+    problem.bounds(w)
+    u = analyse(problem, w)
+    assert u.resolved
+    reference = lifted_covariance(problem, w, u.residual_variance)
+    n_f = problem.n_free
+    assert np.allclose(u.covariance_theta, reference[:n_f, :n_f], rtol=1e-6, atol=0)
+    assert np.allclose(u.std_error_offsets, np.sqrt(np.diag(reference)[n_f:]), rtol=1e-6)
+
+
+def test_a_product_of_two_free_parameters_is_reported_undetermined(small_traces, fd_truth):
+    """A_CO and c_CO enter only as their product c·A (Eq. 7): the pair is undetermined."""
+    problem = ShootingProblem(list(small_traces), fd_truth, ["A_CO", "c_CO"], FitSettings())
+    w = problem.initial_guess(np.array([0.1, -0.05]))
+    problem.bounds(w)
+    u = analyse(problem, w)
+    assert not u.resolved
+    assert np.all(np.isnan(u.std_error_theta))
+    assert any("undetermined" in text for text in u.warnings)
+
+
+@pytest.mark.slow
+def test_a_10_khz_record_is_decimated_and_keeps_its_information(fd_truth):
+    """The same four tests sampled at 1 kHz and at 10 kHz (1 % force noise per sample).
+
+    The 10 kHz records are decimated by 5 (FitSettings.model_rate 2 kHz). Both fits recover
+    the truth within 3 standard errors, and the 10 kHz fit's standard errors are less than
+    half the 1 kHz ones: white noise of equal σ per sample carries 10× the information at
+    10 kHz (SE ratio ≈ 0.32), and the anti-alias filter keeps it (0.28 expected, the filtered
+    noise being slightly correlated). A decimation without the filter would give ≈ 0.71.
+    """
+    plan = TestPlan.grid([6.0, 12.0], [0.25, 0.5], name="rates")
+    free = ["g_PVR", "A_CO", "p_FD_crack"]
+    start = off_start(fd_truth, free)
+    results = {}
+    for rate in (1000.0, 10000.0):
+        traces, _ = synthesize(fd_truth, plan, noise=0.01, seed=3, sample_rate=rate,
+                               displacement_noise=0.0)  # fmt: skip
+        results[rate] = result = fit(traces, start, free)
+        assert result.success, result.status
+        for name in free:
+            assert abs(result.parameters[name] - fd_truth[name]) < 3 * result.std_error[name]
+    assert "decimated" not in results[1000.0].provenance
+    assert results[10000.0].provenance["decimated"].startswith("4 of 4 records sampled at 10000")
+    for name in free:
+        assert results[10000.0].std_error[name] < 0.5 * results[1000.0].std_error[name], name
 
 
 RECOVERY_SEEDS = (11, 12, 13)

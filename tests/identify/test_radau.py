@@ -10,16 +10,16 @@ from fdident.identify.compile import shared_library
 from fdident.identify.radau import TOLERANCE, RadauMap
 from fdident.model.damper import MPA, DamperModel
 from fdident.parameters import NAMES
+from fdident.simulate import sample_inputs
 
 FREE = ["g_PVR", "p_PVR_crack", "A_CO", "F_0a", "k_a", "p_FD_crack"]
 
 
 def sine_inputs(frequency, velocity, samples, rate=1000.0):
-    """Sample inputs [x_mid, v, dt] of a sine test from mid-stroke."""
+    """Sample inputs of a sine test from mid-stroke (rows INPUTS)."""
     t = np.arange(samples + 1) / rate
     omega = 2 * np.pi * frequency
-    x = velocity / omega * np.sin(omega * t)
-    return np.vstack([0.5 * (x[1:] + x[:-1]), np.diff(x) / np.diff(t), np.diff(t)])
+    return sample_inputs(t, velocity / omega * np.sin(omega * t))
 
 
 @pytest.fixture(scope="module")
@@ -33,8 +33,8 @@ def forces(model, states, p):
 
 
 def test_two_elements_per_sample_are_resolved_and_converge(stiff_inputs, fd_truth):
-    """Against 64 elements per sample, from the periodic state: 2 elements are several times
-    closer than 1, and every element is solved to the tolerance. (CasADi's ``collocation``
+    """Against 64 elements per sample, from the periodic state: 2 elements are about three
+    times closer than 1, and every element is solved to the tolerance. (CasADi's ``collocation``
     counts its elements over the whole horizon, which once gave 1 element per sample
     unnoticed: 29 N of force error here.)"""
     model, p = DamperModel(), fd_truth.vector()
@@ -47,8 +47,8 @@ def test_two_elements_per_sample_are_resolved_and_converge(stiff_inputs, fd_trut
         states, _, residual = RadauMap(model, [], elements).run(settled, stiff_inputs, p, False)
         assert np.max(residual) <= TOLERANCE
         errors[elements] = np.max(np.abs(forces(model, states, p) - fine))
-    assert errors[2] < errors[1] / 3
-    assert errors[2] < 5.0  # [N], of a 1330 N peak
+    assert errors[2] < errors[1] / 2.5  # measured 6.4 N against 18.7 N
+    assert errors[2] < 8.0  # [N], of a 1330 N peak
 
 
 @pytest.mark.parametrize("reading", ["absolute", "compression"])
@@ -72,7 +72,7 @@ def test_converged_and_sensitivities_match_central_differences_at_the_hard_place
         x0 = model.initial_state(truth)[:, None]
         states, sens, residual = radau.run(x0, inputs, p)
         assert np.max(residual) <= TOLERANCE
-        y = model.evaluate_outputs(states, inputs[0], inputs[1], p)
+        y = model.evaluate_outputs(states, inputs[0], inputs[3], p)
         drop = (y["rebound_pressure"] - y["compression_pressure"]) / MPA
         assert np.any(np.abs(drop - truth["p_PVR_crack"] / MPA) < 0.1)  # at cracking
         reference = y["compression_pressure"] if reading == "compression" else 0.0
@@ -104,6 +104,54 @@ def test_chains_run_in_parallel_equal_chains_run_alone(fd_truth, stiff_inputs):
         )
         assert np.array_equal(together[0][:, k * 100 : (k + 1) * 100], alone[0])
         assert np.array_equal(together[1][:, k * 100 : (k + 1) * 100], alone[1])
+
+
+def test_chains_of_unequal_length_run_as_they_would_alone(fd_truth, stiff_inputs):
+    model, p = DamperModel(), fd_truth.vector()
+    x0 = model.initial_state(fd_truth)[:, None] + np.array([[0.0, 0.1, 0.2]])
+    lengths = [150, 20, 30]
+    inputs = np.hstack([stiff_inputs[:, :n] for n in lengths])
+    unequal = RadauMap(model, [NAMES.index("A_CO")], 2, threads=2)
+    together = unequal.run(x0, inputs, p, lengths=lengths)
+    start = 0
+    for k, n in enumerate(lengths):
+        alone = RadauMap(model, [NAMES.index("A_CO")], 2, threads=1).run(
+            x0[:, k : k + 1], stiff_inputs[:, :n], p
+        )
+        assert np.array_equal(together[0][:, start : start + n], alone[0])
+        assert np.array_equal(together[1][:, start : start + n], alone[1])
+        start += n
+    with pytest.raises(ValueError, match="do not add up"):
+        RadauMap(model, [], 2).run(x0, inputs, p, False, lengths=[150, 20, 31])
+
+
+def test_the_velocity_at_the_stage_times_follows_the_continuous_motion(fd_truth):
+    """A 12 Hz, 0.5 m/s sine sampled at 1 kHz against the same sine sampled at 20 kHz (the
+    continuous motion). With the velocity of each sample's cubic Hermite interpolant at the
+    stage times the 1 kHz forces are within 10 N (the elements' own error, see above);
+    holding the mean velocity over each sample (the wrong reading) delays it by half a
+    sample: ten times that."""
+    model, p = DamperModel(), fd_truth.vector()
+    radau = RadauMap(model, [], 2)
+    omega, amplitude = 2 * np.pi * 12.0, 0.5 / (2 * np.pi * 12.0)
+    x0 = model.initial_state(fd_truth)[:, None]
+
+    def periodic_forces(rate, held=False):
+        t = np.arange(int(rate / 12.0) + 1) / rate
+        inputs = sample_inputs(t, amplitude * np.sin(omega * t))
+        if held:
+            inputs[2:4] = inputs[1]
+        x = x0
+        for _ in range(6):  # cycles to the periodic state (peaks settle well within 6)
+            states = radau.run(x, inputs, p, False)[0]
+            x = states[:, -1:]
+        return forces(model, states, p)
+
+    fine = periodic_forces(20000.0)[19::20]  # at the 1 kHz instants
+    hermite = np.max(np.abs(periodic_forces(1000.0) - fine))
+    held = np.max(np.abs(periodic_forces(1000.0, held=True) - fine))
+    assert hermite < 10.0, hermite  # measured 7.9 N, of a 1280 N peak
+    assert held > 5 * hermite, (held, hermite)  # measured 81 N
 
 
 def test_the_library_is_compiled_once_and_cached(tmp_path, monkeypatch):
