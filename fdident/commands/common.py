@@ -6,7 +6,7 @@ import argparse
 
 from fdident.model.damper import ModelOptions, stroke_limits
 from fdident.parameters import ParameterSet
-from fdident.simulate import SimulationSettings, Simulator
+from fdident.simulate import INTEGRATORS, SimulationSettings, Simulator
 
 #: Zero-phase low-pass applied to measured displacement before it drives the model [Hz].
 DEFAULT_INPUT_CUTOFF = 100.0
@@ -31,7 +31,11 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     """The model-option and integrator flags of every simulating command."""
     add_option_argument(parser)
     parser.add_argument(
-        "--integrator", choices=("cvodes", "idas"), default="cvodes", help="SUNDIALS integrator"
+        "--integrator",
+        choices=INTEGRATORS,
+        default=INTEGRATORS[0],
+        help="radau: compiled Radau IIA, every element converged (default); cvodes/idas: "
+        "adaptive SUNDIALS references",
     )
 
 
