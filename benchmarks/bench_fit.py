@@ -77,7 +77,7 @@ from fdident.identify.solve import MAX_TRUST_REGION_SOLVES, REPIN_TOLERANCE, RES
 from fdident.model.damper import DamperModel
 from fdident.parameters import NAMES, SPECS, ParameterSet
 from fdident.plan import load_plan
-from fdident.simulate import filter_displacement
+from fdident.simulate import filter_displacement, sample_inputs
 from fdident.synth import synthesize
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -262,27 +262,14 @@ def residual_samples(run, interval: float) -> np.ndarray:
     return np.arange(L + 1, len(run.time))
 
 
-def peer_inputs(t: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Per sample interval (x_mid, v_mean, v_start, v_end, dt): the fit's sample inputs
-    (``fdident.identify.radau.sample_inputs``: cubic Hermite velocity within a sample) where
-    fdident has them, else the velocity held per sample (v_start = v_end = v_mean)."""
-    try:
-        from fdident.identify.radau import sample_inputs
-    except ImportError:
-        dt = np.diff(t)
-        v = np.diff(x) / dt
-        return np.vstack([0.5 * (x[1:] + x[:-1]), v, v, v, dt])
-    return sample_inputs(t, x)
-
-
 class CvodesSensitivityPeer:
     """Single shooting of every run with a CasADi CVODES integrator, scipy least squares.
 
     Per run length (runs of one frequency share it) one ``integrator(..., "cvodes", dae, 0,
     grid)`` over the samples, u = (x_mid, v_mean, v_start, v_end, dt, k) per sample interval k
     and time counted in samples (as ``Simulator._sample_integrator``; grid 1..N-1, t0 kept out
-    of it; the velocity within a sample is the fit's, :func:`peer_inputs`), wrapped in MX
-    functions θ, x0, u -> forces at the residual samples (and their θ-Jacobian) and ``map``-ed
+    of it; the velocity within a sample is the fit's, ``fdident.simulate.sample_inputs``), wrapped
+    in MX functions θ, x0, u -> forces at the residual samples (and their θ-Jacobian) and ``map``-ed
     over the runs of that length on ``threads`` threads. θ is fdident's log scaling of the free
     parameters. The Jacobian is either CasADi's derivative of the integrator (``casadi``: its
     forward sensitivities) or the forward-sensitivity equations dS/dt = f_x S + f_p dp/dθ
@@ -311,7 +298,7 @@ class CvodesSensitivityPeer:
         for k, (run, s) in enumerate(zip(runs, samples, strict=True)):
             t = np.asarray(run.time)
             x = filter_displacement(t, np.asarray(run.displacement), input_cutoff)
-            u = np.vstack([peer_inputs(t, x), np.arange(len(t) - 1)])  # + interval start
+            u = np.vstack([sample_inputs(t, x), np.arange(len(t) - 1)])  # + interval start
             n_cycle = min(max(int(np.searchsorted(t, t[0] + 1.0 / run.frequency)), 2), len(t) - 1)
             self.runs.append({"u": u, "samples": np.asarray(s), "n_cycle": n_cycle,
                               "force": np.asarray(run.force)[s]})  # fmt: skip

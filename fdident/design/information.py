@@ -37,12 +37,12 @@ import casadi as ca
 import numpy as np
 
 from fdident.errors import SimulationError
-from fdident.identify import radau
 from fdident.identify.problem import MIN_INTERVAL_SAMPLES
 from fdident.identify.radau import TOLERANCE, RadauMap
 from fdident.identify.scaling import ParameterScaling
 from fdident.model.damper import DamperModel
 from fdident.parameters import NAMES, ParameterSet
+from fdident.simulate import INPUTS
 
 #: States whose periodicity is imposed (pressures p_r, p_c, p_ctrl; the gas volume is held).
 PERIODIC_STATES = (0, 1, 2)
@@ -154,7 +154,7 @@ def _tools(options: tuple, free: tuple[str, ...], elements: int):
 
 
 def sine_inputs(frequency: float, amplitude: float, n: int) -> np.ndarray:
-    """The sample map's inputs (rows named by ``radau.INPUTS``) for one cycle of the sine in
+    """The sample map's inputs (rows :data:`fdident.simulate.INPUTS`) for one cycle of the sine in
     ``n`` samples: mid-interval displacement [m], mean velocity over the interval [m/s], the
     exact velocities at its ends where the map takes them [m/s], and dt [s]."""
     dt = 1.0 / (frequency * n)
@@ -163,12 +163,7 @@ def sine_inputs(frequency: float, amplitude: float, n: int) -> np.ndarray:
     v = 2 * math.pi * frequency * amplitude * np.cos(phase)
     rows = {"x_mid": 0.5 * (x[1:] + x[:-1]), "v_mean": np.diff(x) / dt, "v_start": v[:-1],
             "v_end": v[1:], "dt": np.full(n, dt)}  # fmt: skip
-    return np.vstack([rows[name] for name in _INPUT_ROWS])
-
-
-#: The rows the sample map takes, by name (a map holding the mean velocity over each sample
-#: takes three; one interpolating the velocity within the sample also takes its end values).
-_INPUT_ROWS = getattr(radau, "INPUTS", ("x_mid", "v_mean", "dt"))
+    return np.vstack([rows[name] for name in INPUTS])
 
 
 def sine_information(task: SineTask) -> SineInformation:
