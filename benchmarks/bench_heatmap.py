@@ -6,15 +6,17 @@ reference and the scipy peer).
 What a heatmap and ``fdident synth`` simulate: every run within stroke (74) recorded as
 ``fdident synth`` records it (2 cycles at 1 kHz, the clean displacement), each simulated
 through its record with the periodic pre-roll (the first cycle repeated until both peaks
-change by less than 0.5 N), velocity held over each sample interval.
+change by less than 0.5 N), x at each sample interval's midpoint and the velocity of its
+cubic Hermite interpolant.
 
 - fdident: ``Simulator().run_measured`` (default: the fit's Radau IIA sample map in C, 3
   elements per 1 ms sample, each converged to 1e-10, pre-roll in C).
 - fdident CVODES: ``SimulationSettings(integrator="cvodes")``, the former default (BDF order
   <= 2, rtol 1e-6 / atol 1e-8, 500-sample chunks).
-- peer: the same held-input equations (``DamperModel.rhs`` with x and v of the sample holding
-  t) through ``scipy.integrate.solve_ivp`` LSODA, one call per pre-roll cycle and one per
-  record, output at the samples, the same pre-roll; its tolerance is the loosest of a ladder
+- peer: the same equations (``DamperModel.rhs`` with x_mid of the sample holding t and the
+  velocity of its cubic Hermite interpolant, :func:`fdident.simulate.sample_inputs`) through
+  ``scipy.integrate.solve_ivp`` LSODA, one call per pre-roll cycle and one per record, output
+  at the samples, the same pre-roll; its tolerance is the loosest of a ladder
   whose peak error on three representative runs is <= fdident's there.
 - reference: CVODES rtol 1e-10 / atol 1e-12 through the same records (independent of the
   Radau code); errors are max |peak − reference peak| over both peaks and all runs [N].
@@ -36,7 +38,7 @@ from scipy.integrate import solve_ivp
 from fdident.model.damper import stroke_limits
 from fdident.parameters import ParameterSet
 from fdident.plan import load_plan
-from fdident.simulate import SimulationSettings, Simulator, cycle_samples
+from fdident.simulate import SimulationSettings, Simulator, cycle_samples, sample_inputs
 from fdident.synth import synthesize
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -72,7 +74,7 @@ def peak_errors(forces: dict, reference: dict) -> dict:
 
 
 class LsodaPeer:
-    """What a user would write: the held-input rhs in Python, fed to solve_ivp (LSODA)."""
+    """What a user would write: the sample-input rhs in Python, fed to solve_ivp (LSODA)."""
 
     def __init__(self, sim: Simulator, params: ParameterSet):
         self.model, self.params = sim.model, params
@@ -81,12 +83,15 @@ class LsodaPeer:
 
     def run(self, t: np.ndarray, x: np.ndarray, frequency: float, rtol: float) -> np.ndarray:
         rhs, p = self.model.rhs, self.p
-        x_mid, v = 0.5 * (x[1:] + x[:-1]), np.diff(x) / np.diff(t)
+        x_mid, v_mean, v_start, v_end, dt = sample_inputs(t, x)
 
         def solve(state, times):
             def fun(tt, y):
                 k = min(max(int(np.searchsorted(times, tt, side="right")) - 1, 0), times.size - 2)
-                return np.asarray(rhs(y, x_mid[k], v[k], p)).ravel()
+                tau = (tt - times[k]) / dt[k]  # the sample's cubic Hermite velocity, as fdident
+                v = (v_mean[k] * 6 * tau * (1 - tau) + v_start[k] * (1 - 4 * tau + 3 * tau**2)
+                     + v_end[k] * (3 * tau**2 - 2 * tau))  # fmt: skip
+                return np.asarray(rhs(y, x_mid[k], v, p)).ravel()
 
             sol = solve_ivp(fun, (times[0], times[-1]), state, method="LSODA", t_eval=times,
                             rtol=rtol, atol=rtol * 1e-2)  # fmt: skip
@@ -101,7 +106,7 @@ class LsodaPeer:
         previous = None
         for _ in range(SimulationSettings().max_cycles):
             states = solve(state, cycle_t)[:, 1:]
-            force = np.asarray(force_map(states, x_mid[None, :n_cycle], v[None, :n_cycle],
+            force = np.asarray(force_map(states, x_mid[None, :n_cycle], v_end[None, :n_cycle],
                                          p)).ravel()  # fmt: skip
             peaks = np.array([force.max(), force.min()])
             state = states[:, -1]
