@@ -4,7 +4,9 @@ Outputs are redirected into a temporary folder; the two optimisations are capped
 fit at 3 evaluations, the peak fit at 20) to keep the test short. Capped,
 neither converges (the fit starts 30 % off, the peak fit needs more than 20 evaluations), and
 an optimisation that stops unconverged exits with code 1 by design (it still writes its
-report): so ``fit`` and ``fit-peaks`` must exit 1 here, every other command 0.
+report): so ``fit`` and ``fit-peaks`` must exit 1 here, every other command 0, except the
+multi-start fit (see the test). ``profile`` (which re-fits from a parameter set already at
+the optimum) and ``design`` run uncapped.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import re
 import shlex
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 from fdident.cli import main
@@ -28,7 +31,7 @@ def readme_commands() -> list[str]:
 
 def test_readme_lists_every_command():
     names = {shlex.split(c)[1] for c in readme_commands()}
-    assert names == {"simulate", "synth", "fit", "fit-peaks", "heatmap", "qcm"}
+    assert names == {"simulate", "synth", "fit", "fit-peaks", "profile", "design", "heatmap", "qcm"}
 
 
 @pytest.mark.slow
@@ -39,6 +42,7 @@ def test_readme_lists_every_command():
         shlex.split(c)[1]
         + ("-multistart" if "--multistart" in c else "")
         + ("-readings" if "--compare-options" in c else "")
+        + ("-existing" if "--existing" in c else "")
     ),
 )
 def test_readme_command_runs(command, tmp_path, monkeypatch):
@@ -55,5 +59,13 @@ def test_readme_command_runs(command, tmp_path, monkeypatch):
     if argv[0] == "fit-peaks":
         argv += ["--max-evaluations", "20"]
     code = main([*argv, "--quiet"] if argv[0] not in ("heatmap",) else argv)
-    assert code == (1 if argv[0] in ("fit", "fit-peaks") else 0)
+    if "--multistart" in argv:
+        # The cap holds for the trust region only: a start that ends where a combination is
+        # undetermined is solved again by IPOPT (its own iteration limit) and may converge.
+        # The exit code must say whether any start converged, and every start is listed.
+        table = pd.read_csv(tmp_path / "out" / "multistart.csv")
+        assert len(table) == 1 + int(argv[argv.index("--multistart") + 1])
+        assert code == (0 if table["converged"].any() else 1)
+    else:
+        assert code == (1 if argv[0] in ("fit", "fit-peaks") else 0)
     assert (tmp_path / "out").is_dir()

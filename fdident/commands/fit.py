@@ -114,8 +114,10 @@ def run(args) -> int:
         traces = read_measurements(folder, stroke=stroke_amplitude(start))
         for warning in traces.warnings:
             say(f"warning: {name + ': ' if len(names) > 1 else ''}{warning}")
+        out_dir = args.out if len(names) == 1 else args.out / name  # where _run_* write it
         requests.append(FitRequest(name, traces, start, free, settings, candidates,
-                                   args.multistart, args.seed, args.spread))  # fmt: skip
+                                   args.multistart, args.seed, args.spread,
+                                   measurements=folder, out_dir=out_dir))  # fmt: skip
     if len(requests) > 1:
         return _run_batch(args, requests, scheduler, say)
     return _run_single(args, requests[0], scheduler, say)
