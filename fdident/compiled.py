@@ -4,8 +4,9 @@ Two simulations, each compiled once per model and cached
 (:func:`fdident.identify.compile.shared_library`), with its whole loop in C (``compiled.c``):
 
 - :class:`SampleMap`, a measured record with its periodic pre-roll, through the fit's own
-  sample map: the element equations of :class:`fdident.identify.radau.RadauMap` (velocity held
-  over each sample interval, x at the interval's midpoint), ``elements`` per sample;
+  sample map: the element equations of :class:`fdident.identify.radau.RadauMap` (the velocity
+  of the sample's cubic Hermite interpolant at the stage times, x at the interval's
+  midpoint), ``elements`` per sample;
 - :class:`SineMap`, sine tests x(t) = a·sin(2πft) to periodic steady state, in normalised time
   τ = f·t, ``elements`` per output interval, with the analytic displacement and velocity at
   the stage times τ₀ + c_i·h (c = 1/3, 1). As in the fit's map the balances are collocated in

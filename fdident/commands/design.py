@@ -19,7 +19,7 @@ def add_parser(subparsers) -> None:
         description=(
             "Choose the N sine tests (frequency, peak velocity) that would determine the free "
             "parameters best in the next fit: Fisher information from the fit's sensitivities "
-            "at the periodic cycle of each candidate, noise 1 %% of the peak force plus a floor "
+            "at the periodic cycle of each candidate, noise 1 % of the peak force plus a floor "
             "(or estimated from --existing), chosen by Fedorov exchange on the D-, A- or "
             "E-criterion, within the rig's stroke, force and velocity limits (amplitude-limited "
             "tests where the stroke binds). With --existing the tests augment data already "

@@ -33,7 +33,7 @@ def c_compiler() -> str | None:
 def shared_library(name: str, source: str, progress=None) -> Path:
     """Path of the compiled (cached) library of ``source``.
 
-    ``progress(message)`` is told when a compilation starts (it takes 10-30 s). Raises
+    ``progress(message)`` is told when a compilation starts (about 1 s). Raises
     :class:`fdident.errors.FitError` without a working C compiler.
     """
     compiler = c_compiler()

@@ -1,7 +1,8 @@
 """The fit's sample map: Radau IIA solved to convergence, with its own sensitivities.
 
-Each sample interval [t_k, t_k+1] (velocity held, ``u = [x_mid, v, dt]``, time scaled
-to τ ∈ [0, 1]) is split into ``elements`` Radau IIA elements (2 stages, order 3, L-stable;
+Each sample interval [t_k, t_k+1] (inputs :data:`fdident.simulate.INPUTS`: x at its
+midpoint, the velocity of its cubic Hermite interpolant at each stage time; time scaled to
+τ ∈ [0, 1]) is split into ``elements`` Radau IIA elements (2 stages, order 3, L-stable;
 the scheme of CasADi's ``collocation`` integrator with ``interpolation_order`` 2). The
 stage states X of an element of length h solve
 

@@ -195,10 +195,10 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
         # The trust region can end on a plateau where a valve never opens (no gradient
         # leads back; measured: p_FD_crack +199 % at a cost 10 % above the optimum). IPOPT
         # from the start, on the same problem, reached the optimum there: keep the better.
+        check = replace(settings, max_iter=min(settings.max_iter, PLATEAU_CHECK_ITERATIONS))
         say("the trust-region solution leaves a parameter combination undetermined: "
-            f"solving again with IPOPT from the start (at most {PLATEAU_CHECK_ITERATIONS} "
+            f"solving again with IPOPT from the start (at most {check.max_iter} "
             "iterations)")  # fmt: skip
-        check = replace(settings, max_iter=PLATEAU_CHECK_ITERATIONS)
         other = _ipopt(problem, check, progress, say, None)
         if other[2] and other[5] < final_cost:
             w, status, success, more, initial_cost, final_cost = other
