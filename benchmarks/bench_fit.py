@@ -885,8 +885,8 @@ def main() -> None:
             )
         if rows and rows[-1][0] >= 74:
             wall = rows[-1][4].wall_time
-            verdict = "met" if wall <= 120 else "NOT met"
-            print(f"target (<= 120 s on the full plan): {verdict} ({wall:.1f} s)")  # fmt: skip
+            verdict = "met" if wall <= 20 else "NOT met"
+            print(f"target (<= 20 s on the full plan): {verdict} ({wall:.1f} s)")  # fmt: skip
 
     summary = []
     for k in fd:

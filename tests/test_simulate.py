@@ -4,6 +4,7 @@ the compiled Radau simulation against CVODES at tight tolerance (an independent 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -188,12 +189,17 @@ def record(run: SineRun, rate: float, cycles: int = 2):
 
 
 @pytest.mark.parametrize("run", [SineRun(14.0, 0.5), SineRun(4.0, 0.25)], ids=str)
-def test_compiled_measured_input_matches_tight_cvodes_on_peaks(fd, tight, tab1, run):
+def test_compiled_measured_input_matches_tight_cvodes_on_peaks(tab1, run):
     """1 kHz record with its periodic pre-roll, 3 elements per sample: peaks within 0.5 N of
-    CVODES 1e-10 (Tab. 3 plan: worst 0.36 N at 14 Hz / 0.5 m/s; 2 elements gave 0.70 N)."""
+    CVODES 1e-10 (Tab. 3 plan: worst 0.36 N at 14 Hz / 0.5 m/s; 2 elements gave 0.70 N).
+    Both pre-rolls settle to 0.01 N here: with the default 0.5 N the two could stop a cycle
+    apart and differ by that much for a reason that is not integration error."""
+    settled = {"steady_tolerance": 0.01, "max_cycles": 200}
+    compiled_sim = Simulator(settings=SimulationSettings(**settled))
+    reference_sim = Simulator(settings=replace(TIGHT, **settled))
     t, x = record(run, 1000.0, cycles=1)
-    compiled = fd.run_measured(tab1, t, x, frequency=run.frequency)
-    reference = tight.run_measured(tab1, t, x, frequency=run.frequency)
+    compiled = compiled_sim.run_measured(tab1, t, x, frequency=run.frequency)
+    reference = reference_sim.run_measured(tab1, t, x, frequency=run.frequency)
     assert compiled.peak_rebound_force == pytest.approx(reference.peak_rebound_force, abs=0.5)
     assert compiled.peak_compression_force == pytest.approx(
         reference.peak_compression_force, abs=0.5
