@@ -68,7 +68,7 @@ def one_case(velocities: int, rate: float) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cases", default=",".join(CASES), help="comma-separated case names")
+    parser.add_argument("--cases", default=";".join(CASES), help="case names, ';'-separated")
     parser.add_argument("--case", help=argparse.SUPPRESS)  # one case, in the subprocess
     args = parser.parse_args()
     if args.case:
@@ -78,7 +78,7 @@ def main() -> None:
     print("| case | runs | samples | residuals | converged | Jacobians | wall [s] | CPU [s] |"
           " µs CPU per sample | peak memory [MB] | largest parameter error |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for name in [c.strip() for c in args.cases.split(",") if c.strip()]:
+    for name in [c.strip() for c in args.cases.split(";") if c.strip()]:
         out = subprocess.run([sys.executable, __file__, "--case", name], check=True,
                              capture_output=True, text=True).stdout  # fmt: skip
         r = json.loads(out.strip().splitlines()[-1])
