@@ -23,7 +23,7 @@ from scipy import stats
 
 CORRELATION_WARNING = 0.95
 BOUND_MARGIN = 1e-3  # fraction of the θ range that counts as "at the bound"
-RANK_TOLERANCE = 1e-8  # σ_min / σ_max of the equilibrated Jacobian: numerically singular
+RANK_TOLERANCE = 1e-12  # σ_min / σ_max of the equilibrated Jacobian: numerically singular
 
 
 @dataclass
