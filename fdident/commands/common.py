@@ -83,3 +83,15 @@ def add_parallel_arguments(parser: argparse.ArgumentParser, what: str = "cases",
         help=f"run the {what} on Dask: 'local' starts a LocalCluster of --workers processes "
         "(one thread each) for this command; tcp://HOST:PORT uses that running cluster",
     )  # fmt: skip
+
+
+def fit_settings_from_args(args):
+    """:class:`fdident.identify.FitSettings` from ``--config`` (or the defaults), with the
+    model options of ``--option`` on top (the command line wins over the config)."""
+    from fdident.identify import FitSettings
+
+    settings = FitSettings.load(args.config) if args.config else FitSettings()
+    if args.option:
+        merged = {**settings.model_options, **ModelOptions.parse_pairs(args.option)}
+        settings.model_options = ModelOptions.from_mapping(merged).as_dict()
+    return settings.validate()

@@ -4,7 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fdident.commands.common import add_option_argument, free_names, stroke_amplitude
+from fdident.commands.common import (
+    add_option_argument,
+    fit_settings_from_args,
+    free_names,
+    stroke_amplitude,
+)
 from fdident.errors import ConfigError
 from fdident.outputs import progress_printer, staged_output
 
@@ -131,8 +136,6 @@ def design_inputs(args):
     """Read and check every input before anything is evaluated or written."""
     from fdident.design import Criterion, NoiseModel, RigLimits, parse_weights
     from fdident.design.candidates import parse_quantity
-    from fdident.identify.solve import FitSettings
-    from fdident.model.damper import ModelOptions
     from fdident.parallel import parse_scheduler
     from fdident.parameters import load_parameters
     from fdident.plan import load_plan
@@ -143,11 +146,7 @@ def design_inputs(args):
         raise ConfigError(f"workers must be >= 1, got {args.workers}", location="--workers")
     params = load_parameters(args.params)
     free = free_names(args.free)
-    settings = FitSettings.load(args.config) if args.config else FitSettings()
-    if args.option:  # options given on the command line win over the config's
-        merged = {**settings.model_options, **ModelOptions.parse_pairs(args.option)}
-        settings.model_options = ModelOptions.from_mapping(merged).as_dict()
-    settings.validate()
+    settings = fit_settings_from_args(args)
     limits = RigLimits.parse(args.frequencies, args.velocities, args.stroke, args.max_force,
                              args.max_velocity)  # fmt: skip
     criterion = Criterion(args.criterion, parse_weights(args.weights, free))

@@ -8,12 +8,12 @@ from pathlib import Path
 from fdident.commands.common import (
     add_option_argument,
     add_parallel_arguments,
+    fit_settings_from_args,
     free_names,
     measured_run_simulator,
     stroke_amplitude,
 )
 from fdident.errors import FitError
-from fdident.model.damper import ModelOptions
 from fdident.outputs import check_interrupted, progress_printer, staged_output
 from fdident.parallel import parse_scheduler
 
@@ -88,17 +88,12 @@ def run(args) -> int:
     from fdident.identify.batch import FitRequest, batch_names
     from fdident.identify.multistart import latin_hypercube_starts
     from fdident.identify.select import parse_candidates
-    from fdident.identify.solve import FitSettings
     from fdident.parameters import load_parameters
     from fdident.rig import read_measurements
 
     start = load_parameters(args.params)
     free = free_names(args.free)
-    settings = FitSettings.load(args.config) if args.config else FitSettings()
-    if args.option:  # options given on the command line win over the config's
-        merged = {**settings.model_options, **ModelOptions.parse_pairs(args.option)}
-        settings.model_options = ModelOptions.from_mapping(merged).as_dict()
-    settings.validate()
+    settings = fit_settings_from_args(args)
     if args.multistart < 0:
         raise FitError(f"--multistart must be >= 0, got {args.multistart}")
     if args.multistart:  # refuse a bad spread before any fitting

@@ -8,11 +8,11 @@ from pathlib import Path
 from fdident.commands.common import (
     add_option_argument,
     add_parallel_arguments,
+    fit_settings_from_args,
     free_names,
     stroke_amplitude,
 )
 from fdident.errors import ConfigError, ConvergenceError
-from fdident.model.damper import ModelOptions
 from fdident.outputs import check_interrupted, progress_printer, staged_output
 
 
@@ -65,7 +65,7 @@ def run(args) -> int:
         profile_likelihood,
         write_profiles,
     )
-    from fdident.identify.solve import FitSettings, fit
+    from fdident.identify.solve import fit
     from fdident.parallel import parse_scheduler
     from fdident.parameters import load_parameters
     from fdident.rig import read_measurements
@@ -74,11 +74,7 @@ def run(args) -> int:
     start = load_parameters(args.params)
     free = free_names(args.free)
     names = check_profiled([n.strip() for n in args.profile.split(",") if n.strip()], free)
-    settings = FitSettings.load(args.config) if args.config else FitSettings()
-    if args.option:  # options given on the command line win over the config's
-        merged = {**settings.model_options, **ModelOptions.parse_pairs(args.option)}
-        settings.model_options = ModelOptions.from_mapping(merged).as_dict()
-    settings.validate()
+    settings = fit_settings_from_args(args)
     if not (math.isfinite(args.max_step) and args.max_step > 0):
         raise ConfigError(f"--max-step must be positive, got {args.max_step}",
                           location="--max-step")  # fmt: skip
