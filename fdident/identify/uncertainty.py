@@ -9,9 +9,10 @@ its run's rows as o / force_scale; Schur complement = the run means removed, J_P
 
 with m_i = force_scale · (mean of J over run i's rows) and s² = ‖r‖² / (m − n_estimated).
 The node states of every run (its initial state included) are counted in the degrees of
-freedom. A combination whose information is lost in double precision (smallest singular
-value of the column-equilibrated J_P below RANK_TOLERANCE times its largest) makes the fit
-"unresolved": no finite interval is reported for it.
+freedom. A direction whose information is lost in double precision (singular value of the
+column-equilibrated J_P below RANK_TOLERANCE times the largest) is undetermined: the
+parameters with a share in it get no interval, the others theirs from the pseudo-inverse on
+the determined directions, and the fit is "unresolved".
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from scipy import stats
 CORRELATION_WARNING = 0.95
 BOUND_MARGIN = 1e-3  # fraction of the θ range that counts as "at the bound"
 RANK_TOLERANCE = 1e-12  # σ_min / σ_max of the equilibrated Jacobian: numerically singular
+NULL_SHARE = 1e-4  # a parameter's share in a null direction that leaves it undetermined
 
 
 @dataclass
@@ -40,6 +42,7 @@ class Uncertainty:
     at_bound: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     resolved: bool = True
+    undetermined: list[str] = field(default_factory=list)  # with a share in a null direction
 
 
 def analyse(problem, w: np.ndarray) -> Uncertainty:
@@ -52,14 +55,15 @@ def analyse(problem, w: np.ndarray) -> Uncertainty:
     s2 = float(e @ e) / dof
     projected = problem.project(jac)
     norms = np.linalg.norm(projected, axis=0)
-    _, sigma, vt = np.linalg.svd(projected / np.where(norms > 0, norms, 1.0),
-                                 full_matrices=False)  # fmt: skip
-    resolved = bool(np.all(norms > 0) and sigma[-1] > RANK_TOLERANCE * sigma[0])
-    if resolved:
-        inverse = (vt.T / sigma**2) @ vt / np.outer(norms, norms)  # (J_Pᵀ J_P)⁻¹
-        cov_theta = s2 * inverse
-    else:
-        inverse = cov_theta = np.full((problem.n_free, problem.n_free), np.nan)
+    scale = np.where(norms > 0, norms, 1.0)  # a column of zeros stays one (σ = 0)
+    _, sigma, vt = np.linalg.svd(projected / scale, full_matrices=False)
+    null = sigma <= RANK_TOLERANCE * sigma[0]
+    # A parameter with a share in an undetermined direction has no finite interval; the
+    # others keep theirs (the pseudo-inverse on the determined directions).
+    undetermined = (norms == 0) | np.any(np.abs(vt[null]) > NULL_SHARE, axis=0)
+    inverse = (vt[~null].T / sigma[~null] ** 2) @ vt[~null] / np.outer(scale, scale)
+    cov_theta = s2 * inverse
+    cov_theta[undetermined, :] = cov_theta[:, undetermined] = np.nan
     se_theta = np.sqrt(np.clip(np.diag(cov_theta), 0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov_theta / np.outer(se_theta, se_theta)
@@ -69,7 +73,9 @@ def analyse(problem, w: np.ndarray) -> Uncertainty:
         counts = np.asarray([len(lay.residual_samples) for lay in problem.layouts], dtype=float)
         variance = problem.force_scale**2 / counts + np.einsum("if,fg,ig->i", m, inverse, m)
         se_offsets = np.sqrt(s2 * np.clip(variance, 0, None))
-    result = Uncertainty(s2, dof, cov_theta, se_theta, corr, se_offsets, resolved=resolved)
+    names = [n for n, u in zip(problem.free, undetermined, strict=True) if u]
+    result = Uncertainty(s2, dof, cov_theta, se_theta, corr, se_offsets,
+                         resolved=not names, undetermined=names)  # fmt: skip
     _identifiability(problem, w, result)
     return result
 
@@ -92,9 +98,9 @@ def _identifiability(problem, w: np.ndarray, u: Uncertainty) -> None:
             u.warnings.append(f"{name} ended at or near its bound: its interval is not reliable")
     if not u.resolved:
         u.warnings.append(
-            "the information matrix is singular: some parameter combination is undetermined"
+            "the information matrix is singular: the data do not determine "
+            f"{', '.join(u.undetermined)} (no interval; the other intervals stand)"
         )
-        return
     for i in range(len(names)):
         for j in range(i + 1, len(names)):
             if abs(u.correlation[i, j]) > CORRELATION_WARNING:
@@ -102,14 +108,17 @@ def _identifiability(problem, w: np.ndarray, u: Uncertainty) -> None:
                     f"{names[i]} and {names[j]} are correlated ({u.correlation[i, j]:+.3f}): "
                     "the data determine a combination of them better than either"
                 )
-    # Weakest Fisher-information directions = largest-variance directions of Cov(θ).
-    values, vectors = np.linalg.eigh(u.covariance_theta)
+    # Weakest Fisher-information directions = largest-variance directions of Cov(θ), among
+    # the determined parameters.
+    kept = [i for i, name in enumerate(names) if name not in u.undetermined]
+    values, vectors = np.linalg.eigh(u.covariance_theta[np.ix_(kept, kept)])
     label = ["ln " if k == "log" else "" for k in problem.scaling.kinds]
-    for index in np.argsort(values)[::-1][: min(3, len(names))]:
+    for index in np.argsort(values)[::-1][: min(3, len(kept))]:
         vector = vectors[:, index] * np.sign(vectors[np.argmax(np.abs(vectors[:, index])), index])
         parts = {
-            names[k]: float(vector[k]) for k in np.argsort(-np.abs(vector)) if abs(vector[k]) > 0.2
-        }
+            names[kept[k]]: float(vector[k])
+            for k in np.argsort(-np.abs(vector)) if abs(vector[k]) > 0.2
+        }  # fmt: skip
         std = float(np.sqrt(max(values[index], 0.0)))
         u.weakest_directions.append((std, parts))
         if std > 0.5:

@@ -99,14 +99,27 @@ def test_condensed_covariance_equals_the_lifted_kkt_covariance(small_traces, fd_
 
 
 def test_a_product_of_two_free_parameters_is_reported_undetermined(small_traces, fd_truth):
-    """A_CO and c_CO enter only as their product c·A (Eq. 7): the pair is undetermined."""
-    problem = ShootingProblem(list(small_traces), fd_truth, ["A_CO", "c_CO"], FitSettings())
-    w = problem.initial_guess(np.array([0.1, -0.05]))
+    """A_CO and c_CO enter only as their product c·A (Eq. 7): the pair has no interval, and
+    g_PVR, which the data determine, keeps the one it has with A_CO alone free beside it
+    (the pseudo-inverse on the determined directions)."""
+    free = ["g_PVR", "A_CO", "c_CO"]
+    problem = ShootingProblem(list(small_traces), fd_truth, free, FitSettings())
+    w = problem.initial_guess(np.array([0.05, 0.1, 0.0]))
     problem.bounds(w)
     u = analyse(problem, w)
     assert not u.resolved
-    assert np.all(np.isnan(u.std_error_theta))
-    assert any("undetermined" in text for text in u.warnings)
+    assert u.undetermined == ["A_CO", "c_CO"]
+    assert np.all(np.isnan(u.std_error_theta[1:]))
+    assert any("do not determine A_CO, c_CO" in text for text in u.warnings)
+    alone = ShootingProblem(list(small_traces), fd_truth, free[:2], FitSettings())
+    w2 = alone.initial_guess(np.array([0.05, 0.1]))
+    alone.bounds(w2)
+    reference = analyse(alone, w2)
+    assert reference.resolved
+    # the same information (the residual variance differs by one degree of freedom)
+    information = u.covariance_theta[0, 0] / u.residual_variance
+    expected = reference.covariance_theta[0, 0] / reference.residual_variance
+    assert information == pytest.approx(expected, rel=1e-6)
 
 
 @pytest.mark.slow

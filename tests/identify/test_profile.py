@@ -234,8 +234,10 @@ def test_fit_report_suggests_a_profile_for_the_intervals_it_distrusts(closed_fit
     report = closed_fit.report("data", "out/fit")
     assert "## Profile likelihood" in report
     assert "p_max: its standard error is undetermined" in report
+    # A_PVO keeps its interval (the undetermined direction is p_max's alone)
+    assert "A_PVO:" not in report.split("## Profile likelihood")[1]
     assert ("fdident profile data --params out/fit/fitted.yaml --free A_PVO,p_max "
-            "--profile A_PVO,p_max --out out/fit/profile") in report  # fmt: skip
+            "--profile p_max --out out/fit/profile") in report  # fmt: skip
     assert "[profile/profile_report.md](profile/profile_report.md)" in report
     # A determined but strongly correlated, wide pair: both named, with the reasons.
     a, p = closed_fit.parameters["A_PVO"], closed_fit.parameters["p_max"]
@@ -268,7 +270,7 @@ def test_a_fit_report_names_the_data_and_output_folders_in_its_profile_command(
     request = FitRequest("data", traces, closed_start[0], CLOSED_FREE, FitSettings(), out_dir=out)
     outcome = fit_request(request, lambda *args, **kwargs: closed_fit)
     assert (f"fdident profile {folder} --params {out}/fitted.yaml --free A_PVO,p_max "
-            f"--profile A_PVO,p_max --out {out}/profile") in outcome.report  # fmt: skip
+            f"--profile p_max --out {out}/profile") in outcome.report  # fmt: skip
     assert "MEASUREMENTS_DIR" not in outcome.report and "FIT_DIR" not in outcome.report
 
 
