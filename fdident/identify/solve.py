@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import casadi as ca
@@ -40,7 +40,6 @@ MAX_REPINNING = 3
 # RESTART_TOLERANCE (relative) and the pinned first nodes stay (MAX_TRUST_REGION_SOLVES).
 RESTART_TOLERANCE = 1e-5
 MAX_TRUST_REGION_SOLVES = 20
-PLATEAU_CHECK_ITERATIONS = 60  # IPOPT iterations of the check after an undetermined solution
 
 
 @dataclass
@@ -191,30 +190,6 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
     )
     problem.bounds(w)  # the pinned first nodes, which the covariance leaves out
     analysis = analyse(problem, w)
-    if settings.solver == "trust-region" and not analysis.resolved:
-        # The trust region can end on a plateau where a valve never opens (no gradient
-        # leads back; measured: p_FD_crack +199 % at a cost 10 % above the optimum). IPOPT
-        # from the start, on the same problem, reached the optimum there: keep the better.
-        check = replace(settings, max_iter=min(settings.max_iter, PLATEAU_CHECK_ITERATIONS))
-        say("the trust-region solution leaves a parameter combination undetermined: "
-            f"solving again with IPOPT from the start (at most {check.max_iter} "
-            "iterations)")  # fmt: skip
-        other = _ipopt(problem, check, progress, say, None)
-        if other[2] and other[5] < final_cost:
-            w, status, success, more, initial_cost, final_cost = other
-            iterations += more
-            problem.bounds(w)
-            analysis = analyse(problem, w)
-            analysis.warnings.append(
-                "the trust region ended where a parameter combination was undetermined; "
-                "IPOPT from the start reached a lower cost and its solution is reported"
-            )
-        else:
-            iterations += other[3]
-            analysis.warnings.append(
-                "IPOPT from the start did not find a better solution than the trust region's, "
-                "whose undetermined combination stands"
-            )
     newton = problem.evaluate(w, jacobian=False)[2]  # largest stage residual [MPa, cm³]
     if newton > NEWTON_WARNING:
         analysis.warnings.append(
