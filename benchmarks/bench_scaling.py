@@ -28,11 +28,11 @@ import time
 import numpy as np
 
 CASES = {
-    "74 runs, 1 kHz": (5, 1000.0),
-    "149 runs, 1 kHz": (10, 1000.0),
-    "298 runs, 1 kHz": (20, 1000.0),
-    "74 runs, 2 kHz": (5, 2000.0),
-    "74 runs, 10 kHz": (5, 10000.0),
+    "5 velocities, 1 kHz": (5, 1000.0),
+    "10 velocities, 1 kHz": (10, 1000.0),
+    "20 velocities, 1 kHz": (20, 1000.0),
+    "5 velocities, 2 kHz": (5, 2000.0),
+    "5 velocities, 10 kHz": (5, 10000.0),
 }
 FREE = ("g_PVR", "p_PVR_crack", "A_PVO", "g_BVC", "p_BVC_crack", "A_BVO", "A_CO", "p_FD_crack")
 
