@@ -245,10 +245,10 @@ def profile_side(task: SideTask) -> Side:
     rate, as :func:`~fdident.identify.solve.fit` does.
     """
     from fdident.identify.problem import ShootingProblem
-    from fdident.identify.solve import _at_model_rate, solve_with_fixed
+    from fdident.identify.solve import at_model_rate, solve_with_fixed
 
     settings = task.fit_settings
-    runs, _ = _at_model_rate(list(task.traces), settings.model_rate)
+    runs, _ = at_model_rate(list(task.traces), settings.model_rate)
     problem = ShootingProblem(runs, task.optimum, list(task.free), settings)
     index = problem.free.index(task.name)
 

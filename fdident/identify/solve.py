@@ -180,7 +180,7 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
         raise FitError("no runs to fit")
     started = time.perf_counter()
     say = message or (lambda text: None)
-    runs, decimated = _at_model_rate(runs, settings.model_rate)
+    runs, decimated = at_model_rate(runs, settings.model_rate)
     if decimated:
         say(f"{decimated}; the fit runs at the decimated rate (FitSettings.model_rate)")
     problem = ShootingProblem(runs, start, free, settings, progress=say)
@@ -213,7 +213,7 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
     return result
 
 
-def _at_model_rate(runs: list, model_rate: float) -> tuple[list, str]:
+def at_model_rate(runs: list, model_rate: float) -> tuple[list, str]:
     """The runs decimated to at most ``model_rate`` [Hz] and a line saying what was done."""
     if not model_rate:
         return runs, ""
