@@ -54,15 +54,28 @@ def blind(catalogue):
     return truth, traces
 
 
+#: Every one of the 14 parameters within this many standard errors of the truth: the 99 %
+#: family-wise (Bonferroni) bound for 14 Gaussian estimates, Φ⁻¹(1 − 0.01/28).
+FAMILY_BOUND = 3.38
+
+
 @pytest.mark.slow
 def test_blind_damper_converges_from_tab1_and_recovers_its_truth(blind, catalogue):
+    """From Tab. 1 the fit reaches the optimum that a fit started at the truth reaches (same
+    cost), and that optimum holds the truth within the family-wise bound. Measured: the
+    same cost to 1e-7, largest |z| 3.18 (p_FD_crack, −1.4 %); with 4 Radau elements per
+    sample 2.69, so about 0.5 SE of it is the fit's time discretisation against the data's
+    (simulated at 10 kHz), the rest the noise of this seed."""
     truth, traces = blind
     distance = [abs(np.log(catalogue[k] / truth[k])) for k in FREE]
     assert np.mean(distance) > 0.2  # the start, Tab. 1, is well away from this damper
-    result = fit(traces, catalogue, FREE, FitSettings(model_options=READING))
+    settings = FitSettings(model_options=READING)
+    result = fit(traces, catalogue, FREE, settings)
     assert result.success, result.status
+    from_truth = fit(traces, truth, FREE, settings)
+    assert result.final_cost == pytest.approx(from_truth.final_cost, rel=1e-6)
     z = {k: (result.parameters[k] - truth[k]) / result.std_error[k] for k in FREE}
-    assert all(abs(v) < 3.0 for v in z.values()), z
+    assert all(abs(v) < FAMILY_BOUND for v in z.values()), z
     assert result.adequacy.adequate, result.adequacy.verdict()
 
 
