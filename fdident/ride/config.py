@@ -109,8 +109,11 @@ class SolverSettings:
         :mod:`fdident.ride.radau_car`; ``"cvodes"``: CVODES with the tolerances above.
     radau_tolerance
         Relative error allowed per Radau element [-]; the absolute one is 1 % of it in
-        state units (m, m/s, MPa, cm³), the ratio of the CVODES tolerances. The default
-        matches CVODES at 1e-6/1e-8 on the ride metrics (``benchmarks/bench_qcm.py``).
+        state units (m, m/s, MPa, cm³), the ratio of the CVODES tolerances. The default is
+        the loosest of 1.5e-5 … 4e-5 whose largest metric and reduction errors over the 18
+        cases of ``benchmarks/bench_qcm.py`` (against CVODES at 1e-10/1e-12) are at most
+        those of CVODES at 1e-6/1e-8 (2.1e-4 vs 2.3e-4, 0.039 vs 0.044 %-points; 3e-5
+        gives 2.5e-4).
     max_step
         Longest Radau element [s].
     """
@@ -119,7 +122,7 @@ class SolverSettings:
     absolute_tolerance: float = 1e-8
     max_steps: int = 20000
     method: str = "radau"
-    radau_tolerance: float = 3e-5
+    radau_tolerance: float = 2.5e-5
     max_step: float = 1e-3
 
     def validate(self) -> None:

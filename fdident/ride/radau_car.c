@@ -241,6 +241,7 @@ int car_radau(int n_samples, double dt, double max_step, double rtol, double ato
   wk->p = p, wk->rtol = rtol, wk->atol = atol;
   const double h_min = 1e-6 * dt;
   double y[NX], X[NS], inc[NS], h = fmin(max_step, dt), h_last = h;
+  double h_accepted = h, err_last = 0.0; /* last accepted element and its error norm */
   long long accepted = 0, rejected = 0, forced = 0;
   memcpy(y, y0, sizeof y);
   memcpy(states, y, sizeof y);
@@ -277,7 +278,13 @@ int car_radau(int n_samples, double dt, double max_step, double rtol, double ato
       memcpy(y, X + NX, sizeof y);
       tau = step == left ? dt : tau + step;
       h_last = step;
-      double grow = err > 0 ? fmin(4.0, 0.9 * pow(err, -1.0 / 3.0)) : 4.0;
+      /* Gustafsson's predictive controller (Hairer & Wanner IV.8, Eq. 8.25): the smaller of
+       * the standard factor and the one that extrapolates the error's trend. */
+      double grow = err > 0 ? 0.9 * pow(err, -1.0 / 3.0) : 4.0;
+      if (err > 0 && err_last > 0)
+        grow = fmin(grow, grow * (step / h_accepted) * cbrt(err_last / err));
+      grow = fmin(4.0, fmax(0.2, grow));
+      h_accepted = step, err_last = fmax(err, 1e-2);
       if (grow < 1.0 || grow > 1.2) h = step * grow; /* else keep h (and the LU) */
       h = fmin(fmax(h, h_min), max_step);
     }
