@@ -103,8 +103,11 @@ class RadauCar:
         ])  # fmt: skip
         # Embedded order-2 estimate over the nodes (0, 1/3, 1): h·(2/3 F(y_in) − F₁ + 1/3 F₂),
         # the difference of the Radau weights from an order-2 quadrature; in state units.
+        # At the solved stages h·F = A⁻¹·ΔQ (ΔQ_i = Q(Y_i) − Q(y_in), A⁻¹ = [3/2 1/2; −9/2 5/2]),
+        # so −h·F₁ + h·F₂/3 = −3 ΔQ₁ + ΔQ₂/3 and the stage fluxes need not be evaluated again.
         _, flux_in = car.balances(y_in, elevation_at(road, tau0), car_p, damper_p)
-        error = ca.solve(scale, h * (2.0 / 3.0 * flux_in - flux[0] + 1.0 / 3.0 * flux[1]))
+        stored = [balances[i][0] - q_in for i in range(2)]
+        error = ca.solve(scale, 2.0 / 3.0 * h * flux_in - 3.0 * stored[0] + stored[1] / 3.0)
         args = [stages, y_in, road, p, h, tau0]
         state, x0 = ca.SX.sym("y", n_x), ca.SX.sym("x0")
         outputs = car.output_function(state, x0, car_p, damper_p)
