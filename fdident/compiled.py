@@ -143,7 +143,7 @@ class SampleMap(_Compiled):
         Parameters
         ----------
         inputs
-            (3, n_samples) sample inputs (x_mid [m], v [m/s], dt [s]).
+            (5, n_samples) sample inputs (:data:`fdident.simulate.INPUTS`).
         p
             Full model parameter vector.
         n_cycle, max_cycles, steady_tolerance
@@ -152,9 +152,11 @@ class SampleMap(_Compiled):
             ``steady_tolerance`` [N] from one repetition to the next.
         """
         x0 = np.ascontiguousarray(x0, dtype=float).ravel()
-        u = np.ascontiguousarray(np.asarray(inputs, dtype=float).T)  # (samples, 3)
+        u = np.ascontiguousarray(np.asarray(inputs, dtype=float).T)  # (samples, 5)
         p = np.ascontiguousarray(np.asarray(p, dtype=float).ravel())
         n = u.shape[0]
+        if not 0 <= n_cycle <= n:  # the C reads the inputs of the pre-roll's samples
+            raise ValueError(f"a pre-roll of {n_cycle} samples from a record of {n}")
         start, states, residual = np.empty(self.n_x), np.empty((n, self.n_x)), np.empty(n)
         cycles, change, preroll = ctypes.c_int(0), ctypes.c_double(0), ctypes.c_double(0)
         stats = np.zeros(3, dtype=np.int64)

@@ -167,8 +167,9 @@ def filter_displacement(time: np.ndarray, x: np.ndarray, cutoff: float | None) -
 
 
 def cycle_samples(time: np.ndarray, frequency: float) -> int:
-    """Sample intervals of a record's first cycle (at least 2): what its pre-roll repeats."""
-    return max(int(np.searchsorted(time, time[0] + 1.0 / frequency)), 2)
+    """Sample intervals of a record's first cycle (at least 2, at most the record's own):
+    what its pre-roll repeats."""
+    return min(max(int(np.searchsorted(time, time[0] + 1.0 / frequency)), 2), time.size - 1)
 
 
 #: Rows of the sample inputs: x at the interval's midpoint [m], mean velocity Δx/Δt, velocity

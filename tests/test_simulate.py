@@ -234,3 +234,20 @@ def test_non_converging_measured_input_raises(fd, tab1):
     x[50] = np.nan  # a NaN velocity: no element converges from there on
     with pytest.raises(SimulationError, match="did not converge"):
         fd.run_measured(tab1, t, x)
+
+
+def test_a_record_shorter_than_a_cycle_pre_rolls_only_its_own_samples(tab1):
+    """The pre-roll repeats at most the record's own sample intervals: reading one past the
+    inputs (a record 0.4 ms short of a full cycle) gave a result that depended on the memory
+    after them (a gas volume of 640 cm³ in some runs). The compiled map refuses a longer one."""
+    from fdident.compiled import SampleMap
+    from fdident.simulate import cycle_samples, sample_inputs
+
+    t = np.arange(0.0, 1 / 14 + 0.5e-3, 1e-3)  # 71 intervals, the cycle is 71.4 ms
+    assert cycle_samples(t, 14.0) == t.size - 1
+    x = 0.5 / (2 * math.pi * 14) * np.sin(2 * math.pi * 14 * t)
+    model = Simulator().model
+    sample_map = SampleMap(model, elements=3)
+    inputs = sample_inputs(t, x)
+    with pytest.raises(ValueError, match="pre-roll of 72 samples from a record of 71"):
+        sample_map.run(model.initial_state(tab1), inputs, tab1.vector(), n_cycle=72)

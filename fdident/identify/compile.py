@@ -18,7 +18,9 @@ import casadi as ca
 
 from fdident.errors import FitError
 
-FLAGS = ("-O2", "-fPIC", "-shared")
+# -Bsymbolic: each library calls its own element functions, whatever else is loaded (every
+# library of a model exports the same names: radau_g, radau_gj, ...).
+FLAGS = ("-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic")
 
 
 def cache_dir() -> Path:
