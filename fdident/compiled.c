@@ -1,8 +1,8 @@
 /* Rig tests in C: sine tests to periodic steady state, and measured inputs with pre-roll.
  *
  * Appended by fdident.compiled to the element solver of the fit's sample map
- * (fdident/identify/radau_map.c: Work, eval_g, eval_gj, lu_factor, lu_solve, solve_element,
- * TOL_G) and to the CasADi-generated C of
+ * (fdident/identify/dense_lu.c and radau_map.c: lu_factor, lu_solve, Work, eval_g, eval_gj,
+ * solve_element, TOL_G) and to the CasADi-generated C of
  *   radau_g, radau_gj, radau_gp  one Radau IIA element G(X; x_in, u, p, h), where u is
  *                                (amplitude [m], frequency [Hz], tau0 [-]) for a sine test
  *                                (SINE_INPUT defined) or the fit's element input, made

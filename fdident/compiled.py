@@ -35,7 +35,7 @@ import casadi as ca
 import numpy as np
 
 from fdident.identify.compile import shared_library
-from fdident.identify.radau import RADAU_A, RadauMap
+from fdident.identify.radau import RADAU_A, RadauMap, element_solver_source
 from fdident.model.damper import OUTPUT_NAMES, DamperModel
 
 #: Radau IIA, 2 stages: stage times within an element.
@@ -91,9 +91,8 @@ class _Compiled:
         defines = (f"#define NX {self.n_x}\n#define NS {2 * self.n_x}\n#define NF 0\n"
                    f"#define NY {len(OUTPUT_NAMES)}\n#define N_ELEMENT_INPUTS {n_inputs}\n"
                    f"#define NE {self.elements}\n{self.defines}")  # fmt: skip
-        element_solver = files("fdident.identify").joinpath("radau_map.c").read_text()
         driver = files("fdident").joinpath("compiled.c").read_text()
-        return "\n".join([FAST_POW, generator.dump(), defines, element_solver, driver])
+        return "\n".join([FAST_POW, generator.dump(), defines, element_solver_source(), driver])
 
     def outputs(self, states: np.ndarray, x: np.ndarray, v: np.ndarray, p) -> dict:
         """As :meth:`fdident.model.damper.DamperModel.evaluate_outputs`, in C."""

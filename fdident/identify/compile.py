@@ -12,6 +12,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+from importlib.resources import files
 from pathlib import Path
 
 import casadi as ca
@@ -21,6 +22,11 @@ from fdident.errors import FitError
 # -Bsymbolic: each library calls its own element functions, whatever else is loaded (every
 # library of a model exports the same names: radau_g, radau_gj, ...).
 FLAGS = ("-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic")
+
+
+def dense_lu_source() -> str:
+    """C of the dense LU (``dense_lu.c``) that every compiled driver puts after its #defines."""
+    return files("fdident.identify").joinpath("dense_lu.c").read_text()
 
 
 def cache_dir() -> Path:

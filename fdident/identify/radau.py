@@ -36,7 +36,7 @@ from importlib.resources import files
 import casadi as ca
 import numpy as np
 
-from fdident.identify.compile import shared_library
+from fdident.identify.compile import dense_lu_source, shared_library
 from fdident.model.damper import DamperModel
 from fdident.simulate import INPUTS
 
@@ -112,8 +112,7 @@ class RadauMap:
             generator.add(function)
         defines = (f"#define NX {self.n_x}\n#define NS {2 * self.n_x}\n"
                    f"#define NF {len(self.free_index)}\n#define NE {self.elements}\n")  # fmt: skip
-        driver = files("fdident.identify").joinpath("radau_map.c").read_text()
-        return generator.dump() + "\n" + defines + driver
+        return generator.dump() + "\n" + defines + element_solver_source()
 
     def run(self, x0: np.ndarray, inputs: np.ndarray, p, sensitivities: bool = True,
             lengths=None):  # fmt: skip
@@ -181,6 +180,11 @@ class RadauMap:
         self.stats["restarts"] += int(counts[1])
         out_sens = None if sens is None else sens.transpose(2, 0, 1)
         return states.T, out_sens, residual
+
+
+def element_solver_source() -> str:
+    """C of the converged Radau element (``radau_map.c``) with the dense LU it uses."""
+    return dense_lu_source() + files("fdident.identify").joinpath("radau_map.c").read_text()
 
 
 @cache

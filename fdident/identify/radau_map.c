@@ -7,7 +7,8 @@
  *   radau_g   (X, x_in, u, p, h) -> G                 (NS)
  *   radau_gj  (X, x_in, u, p, h) -> G, dG/dX          (NS, NS x NS column-major)
  *   radau_gp  (X, x_in, u, p, h) -> dG/dp_free        (NS x NF column-major)
- * and #defines NX (states), NS = 2 NX, NF (free parameters), NE (elements per sample).
+ * and #defines NX (states), NS = 2 NX, NF (free parameters), NE (elements per sample), and
+ * after dense_lu.c (lu_factor, lu_solve).
  *
  * Every element is solved by Newton's method with a backtracking line search on |G|^2 until
  * max|G| <= TOL_G. The first guess extrapolates the previous element's stage increments;
@@ -64,44 +65,6 @@ static void eval_gj(Work *wk, const double *X, const double *xin, double h, doub
   const casadi_real *arg[5] = {X, xin, wk->u, wk->p, &h};
   casadi_real *res[2] = {g, J};
   radau_gj(arg, res, wk->iw, wk->w, 0);
-}
-
-/* LU with partial pivoting of the column-major NS x NS matrix A (in place). 0 if singular. */
-static int lu_factor(double *A, int *piv) {
-  for (int k = 0; k < NS; ++k) {
-    int r = k;
-    double big = fabs(A[k + NS * k]);
-    for (int i = k + 1; i < NS; ++i)
-      if (fabs(A[i + NS * k]) > big) big = fabs(A[i + NS * k]), r = i;
-    if (!(big > 0.0)) return 0;
-    piv[k] = r;
-    if (r != k)
-      for (int j = 0; j < NS; ++j) {
-        double t = A[k + NS * j];
-        A[k + NS * j] = A[r + NS * j];
-        A[r + NS * j] = t;
-      }
-    for (int i = k + 1; i < NS; ++i) {
-      A[i + NS * k] /= A[k + NS * k];
-      for (int j = k + 1; j < NS; ++j) A[i + NS * j] -= A[i + NS * k] * A[k + NS * j];
-    }
-  }
-  return 1;
-}
-
-/* Solve A x = b in place for one right-hand side, A from lu_factor. */
-static void lu_solve(const double *A, const int *piv, double *b) {
-  for (int k = 0; k < NS; ++k) {
-    double t = b[k];
-    b[k] = b[piv[k]];
-    b[piv[k]] = t;
-  }
-  for (int i = 0; i < NS; ++i)
-    for (int j = 0; j < i; ++j) b[i] -= A[i + NS * j] * b[j];
-  for (int i = NS - 1; i >= 0; --i) {
-    for (int j = i + 1; j < NS; ++j) b[i] -= A[i + NS * j] * b[j];
-    b[i] /= A[i + NS * i];
-  }
 }
 
 /* Newton with backtracking from the guess in X. Returns max|G| at the returned X. */

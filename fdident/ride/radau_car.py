@@ -31,7 +31,7 @@ import casadi as ca
 import numpy as np
 
 from fdident.errors import SimulationError
-from fdident.identify.compile import shared_library
+from fdident.identify.compile import dense_lu_source, shared_library
 
 #: Radau IIA, 2 stages: nodes c and coefficients a_ij.
 RADAU_C = (1.0 / 3.0, 1.0)
@@ -124,7 +124,7 @@ class RadauCar:
             generator.add(function)
         defines = f"#define NX {self.n_x}\n#define NS {2 * self.n_x}\n#define NO {N_OUTPUTS}\n"
         driver = files("fdident.ride").joinpath("radau_car.c").read_text()
-        return generator.dump() + "\n" + defines + driver
+        return generator.dump() + "\n" + defines + dense_lu_source() + driver
 
     def run(self, initial, hermite, road, p, step: float, solver):
         """Integrate over every sample interval.
