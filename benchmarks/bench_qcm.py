@@ -3,8 +3,12 @@
 Run: ``.venv/bin/python benchmarks/bench_qcm.py [--no-reference]``.
 
 Side by side in one process, on the same 18 cases: the compiled Radau IIA integrator
-(``solver.method: radau``, the default; serial and on 2 threads) and CVODES at the
-configured 1e-6/1e-8 (``solver.method: cvodes``, the integrator before it). Accuracy is
+(``solver.method: radau``, the default, 3 stages; serial and on 2 threads), its 2-stage
+elements (``solver.radau_stages: 2`` at 2.5e-5, the default before) and CVODES at the
+configured 1e-6/1e-8 (``solver.method: cvodes``, the integrator before it). Each row gives
+its wall and CPU time; the load average is printed before and after (the machine may be
+shared). ``--ladder 1e-3,3e-4`` adds 3-stage rows at those ``radau_tolerance`` values: the
+accuracy ladder the default tolerance is chosen by. Accuracy is
 measured against CVODES at 1e-10/1e-12 (independent of the Radau code): the largest relative
 error of the ride metrics per case, and the largest error of the FD-vs-conventional
 reductions (Eqs. 26/28) in %-points. Cases whose reference itself is not converged (E-F at
@@ -15,6 +19,7 @@ separately. Uses configs/paper_tab1.yaml when present, else ParameterSet.default
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -56,35 +61,53 @@ def errors(table, reference, rows):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--no-reference", action="store_true", help="skip the 1e-10 CVODES run")
+    parser.add_argument(
+        "--ladder", default="", help="comma-separated radau_tolerance values of 3-stage rows"
+    )
     args = parser.parse_args()
+    print(f"load average before: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
     tab1 = CONFIGS / "paper_tab1.yaml"
     params = load_parameters(tab1) if tab1.exists() else ParameterSet.default()
     quarter_car = load_quarter_car(CONFIGS / "qcm_tab2.yaml")
     settings = StudySettings(seeds=(0,), distance=300.0)
     cvodes = solver(quarter_car, method="cvodes")
+    tolerance = quarter_car.solver.radau_tolerance
+    two_stage = solver(quarter_car, radau_stages=2, radau_tolerance=2.5e-5)
     runs = {  # label: (config, workers)
-        "radau, serial": (quarter_car, 1),
-        "radau, 2 threads": (quarter_car, 2),
+        f"radau 3 stages {tolerance:g}, serial": (quarter_car, 1),
+        f"radau 3 stages {tolerance:g}, 2 threads": (quarter_car, 2),
+        "radau 2 stages 2.5e-05, serial": (two_stage, 1),
         "cvodes 1e-6/1e-8, serial": (cvodes, 1),
     }
-    run_study(params, replace(settings, distance=1.0), quarter_car, workers=1)  # compile, import
-    results, walls = {}, {}
+    for value in filter(None, args.ladder.split(",")):
+        runs[f"radau 3 stages {float(value):g}, serial"] = (
+            solver(quarter_car, radau_tolerance=float(value)),
+            1,
+        )
+    for config, _ in runs.values():  # compile (once per library), import
+        if config.solver.method == "radau":
+            run_study(params, replace(settings, distance=1.0), config, workers=1)
+    results, walls, cpus = {}, {}, {}
     for label, (config, workers) in runs.items():
-        started = time.perf_counter()
+        started, cpu = time.perf_counter(), time.process_time()
         results[label] = run_study(params, settings, config, workers=workers)
         walls[label] = time.perf_counter() - started
+        cpus[label] = time.process_time() - cpu
     reference = None
     if not args.no_reference:
         tight = solver(cvodes, relative_tolerance=1e-10, absolute_tolerance=1e-12, max_steps=10**6)
-        started = time.perf_counter()
+        started, cpu = time.perf_counter(), time.process_time()
         reference = run_study(params, settings, tight, workers=1).table
         walls["reference: cvodes 1e-10/1e-12"] = time.perf_counter() - started
-    base = walls["cvodes 1e-6/1e-8, serial"]
-    print("| method | wall [s] | per case [s] | speed-up vs CVODES | max metric error | "
-          "max reduction error [%-pt] | same, E-F 10 m/s |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|")
+        cpus["reference: cvodes 1e-10/1e-12"] = time.process_time() - cpu
+    print(f"load average after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+    base, base_cpu = walls["cvodes 1e-6/1e-8, serial"], cpus["cvodes 1e-6/1e-8, serial"]
+    print("| method | wall [s] | CPU [s] | per case [s] | speed-up vs CVODES (wall, CPU) | "
+          "max metric error | max reduction error [%-pt] | same, E-F 10 m/s |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|")
     for label, wall in walls.items():
-        cells = [label, f"{wall:.2f}", f"{wall / 18:.3f}", f"{base / wall:.1f}x"]
+        cells = [label, f"{wall:.2f}", f"{cpus[label]:.2f}", f"{wall / 18:.3f}",
+                 f"{base / wall:.1f}x, {base_cpu / cpus[label]:.1f}x"]  # fmt: skip
         if reference is not None and label in results:
             table = results[label].table
             calm = ~((table["road"] == "E-F") & (table["speed [m/s]"] == 10.0)).to_numpy()
@@ -94,11 +117,13 @@ def main() -> None:
         else:
             cells += ["", "", ""]
         print("| " + " | ".join(cells) + " |")
-    same = results["radau, serial"].table.equals(results["radau, 2 threads"].table)
+    serial, threads = (f"radau 3 stages {tolerance:g}, serial",
+                       f"radau 3 stages {tolerance:g}, 2 threads")  # fmt: skip
+    same = results[serial].table.equals(results[threads].table)
     print(f"serial and 2-thread tables identical: {same}")
     columns = ["road", "speed [m/s]", "delta_body_acceleration_rms [%]",
                "delta_dynamic_tyre_force_rms [%]"]  # fmt: skip
-    print(results["radau, serial"].table[columns].to_string(index=False))
+    print(results[serial].table[columns].to_string(index=False))
 
 
 if __name__ == "__main__":

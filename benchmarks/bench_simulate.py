@@ -8,6 +8,9 @@ Run: ``.venv/bin/python benchmarks/bench_simulate.py`` (about 2–5 minutes).
   to 1e-10, the cycle loop in C, runs shared out on 2 threads; 400 output points per cycle,
   peaks settle to 0.5 N). The library is compiled once per model and cached; the cold figure
   loads it from the cache.
+- fdident 3 stages: the same with ``SimulationSettings(sine_stages=3)`` (order 5, RADAU5's
+  error estimate at ``sine_tolerance``, elements of at most ``sine_max_element`` output
+  intervals, dense output), timed and checked in the same run.
 - fdident CVODES: the same with ``SimulationSettings(integrator="cvodes")`` (rtol 1e-6 / atol
   1e-8, one integrator call per cycle, SX rhs in CasADi's virtual machine), the former default.
 - peer: the same equations (``DamperModel.rhs``) through ``scipy.integrate.solve_ivp`` with
@@ -27,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import subprocess
 import sys
@@ -168,7 +172,9 @@ def main() -> None:
                         help="if a peer's full plan is estimated above this [s], time a "
                              "representative subset and extrapolate")  # fmt: skip
     parser.add_argument("--no-jac", action="store_true", help="skip the analytic-Jacobian peers")
+    parser.add_argument("--no-peers", action="store_true", help="skip the scipy peers")
     args = parser.parse_args()
+    print(f"load average before: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
 
     params = ParameterSet.default()
     plan = load_plan(PLAN)
@@ -211,14 +217,24 @@ def main() -> None:
     print(f"fdident plan, cold (new Simulator, incl. build): {t_cold:.3f} s")
     print(f"fdident plan, warm: min {t_fd:.3f} s, median {statistics.median(plan_times):.3f} s "
           f"over {args.repeats} (target <= 0.15 s)")  # fmt: skip
+    order5 = Simulator(settings=SimulationSettings(sine_stages=3))
+    order5.run_plan(params, plan)  # compile (cached), warm
     cvodes = Simulator(settings=SimulationSettings(integrator="cvodes"))
-    cvodes_times = []
-    for _ in range(args.repeats):
-        started = time.perf_counter()
-        cvodes.run_plan(params, plan)
-        cvodes_times.append(time.perf_counter() - started)
-    t_cvodes = min(cvodes_times)
-    print(f"fdident CVODES plan, warm: min {t_cvodes:.3f} s ({t_cvodes / t_fd:.1f}x the compiled)")
+    cvodes_times, order5_times, cpu = [], [], {"fd": [], "order5": [], "cvodes": []}
+    for _ in range(args.repeats):  # interleaved: the load changes alike for all three
+        for simulator, times, key in ((sim, plan_times, "fd"), (order5, order5_times, "order5"),
+                                      (cvodes, cvodes_times, "cvodes")):  # fmt: skip
+            started, cpu_started = time.perf_counter(), time.process_time()
+            simulator.run_plan(params, plan)
+            times.append(time.perf_counter() - started)
+            cpu[key].append(time.process_time() - cpu_started)
+    t_fd, t_cvodes, t_order5 = min(plan_times), min(cvodes_times), min(order5_times)
+    print(f"fdident plan, warm, interleaved: 2 stages min {t_fd:.3f} s "
+          f"({min(cpu['fd']):.3f} s CPU), 3 stages min {t_order5:.3f} s "
+          f"({min(cpu['order5']):.3f} s CPU)")  # fmt: skip
+    print(f"fdident CVODES plan, warm: min {t_cvodes:.3f} s ({min(cpu['cvodes']):.3f} s CPU; "
+          f"{t_cvodes / t_fd:.1f}x the compiled wall, "
+          f"{min(cpu['cvodes']) / min(cpu['fd']):.1f}x its CPU)")  # fmt: skip
 
     # 2. reference and fdident's own error ---------------------------------------------------
     model = sim.model
@@ -227,19 +243,28 @@ def main() -> None:
     refs = {r: reference_peaks(model, params, r) for r in rep}
     print(f"\nreference (CVODES rtol 1e-10 / atol 1e-12, {REF_CYCLES} cycles per run): "
           f"{time.perf_counter() - started:.1f} s")  # fmt: skip
-    fd_err, cvodes_err = {}, {}
+    fd_err, cvodes_err, order5_err = {}, {}, {}
     for r in rep:
-        for simulator, errors in ((sim, fd_err), (cvodes, cvodes_err)):
+        for simulator, errors in ((sim, fd_err), (cvodes, cvodes_err), (order5, order5_err)):
             result = simulator.run_sine(params, r.frequency, r.peak_velocity)
             peaks = (result.peak_rebound_force, -result.peak_compression_force)
             errors[r] = peak_error(result.cycles, peaks, refs[r])
         ref = refs[r][result.cycles - 1]
         print(f"  {r.name:>18}: ref peaks at cycle {result.cycles} = {ref[0]:8.2f} / "
               f"{ref[1]:8.2f} N; fdident error {fd_err[r]:.2e} N, "
-              f"CVODES {cvodes_err[r]:.2e} N")  # fmt: skip
+              f"3 stages {order5_err[r]:.2e} N, CVODES {cvodes_err[r]:.2e} N")  # fmt: skip
     fd_max_err = max(fd_err.values())
     print(f"fdident (compiled Radau, 2 elements per point) max peak error: {fd_max_err:.3e} N; "
           f"fdident CVODES (rtol 1e-6 / atol 1e-8): {max(cvodes_err.values()):.3e} N")  # fmt: skip
+
+    s3 = order5.settings
+    print(
+        f"fdident 3 stages (rtol {s3.sine_tolerance:g}, at most {s3.sine_max_element:g} "
+        f"output intervals per element) max peak error: {max(order5_err.values()):.3e} N"
+    )
+    if args.no_peers:
+        print(f"load average after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+        return
 
     # 3. scipy peers: tolerance for equal accuracy, then the plan ------------------------------
     peer = Peer(model, params)
@@ -249,6 +274,8 @@ def main() -> None:
         methods += [("LSODA", True), ("BDF", True)]
     rows = [
         ("fdident compiled Radau", "2 el./point, 1e-10", t_fd, fd_max_err, 1.0, "measured"),
+        ("fdident compiled Radau, 3 stages", f"{s3.sine_tolerance:g}", t_order5,
+         max(order5_err.values()), t_order5 / t_fd, "measured"),
         ("fdident CVODES", "1e-6/1e-8", t_cvodes, max(cvodes_err.values()), t_cvodes / t_fd,
          "measured"),
     ]  # fmt: skip

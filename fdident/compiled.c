@@ -8,25 +8,41 @@
  *                      fdident.integrate.elements.sample_element),
  *   rig_force (state, x, v, p) -> force [N] (Eq. 21),
  *   rig_outputs (state, x, v, p) -> the model's NY outputs (DamperModel.outputs),
- * with #defines NX, NS = 2 NX, NY (outputs), N_ELEMENT_INPUTS (size of u), NE (elements per
- * output or sample interval), TOLERANCE, STAGE_C1, STAGE_C2.
+ * with #defines NX, NSTAGES, NS = NSTAGES NX, NY (outputs), N_ELEMENT_INPUTS (size of u), NE
+ * (elements per output or sample interval), TOLERANCE, STAGE_C1 .. STAGE_C<NSTAGES>.
  *
- * Every element is converged to max|G| <= TOLERANCE by the fit's solver (radau_element.h);
- * only the way there is faster: a quadratic predictor (the previous element's collocation
- * polynomial, extrapolated to the new stage times) and refreshing_newton, which keeps dG/dX
- * while max|G| falls fast enough.
+ * Every element is converged to max|G| <= TOLERANCE by the fit's solver (radau_element.h).
+ * 2 stages (measured inputs; sine tests if chosen): NE equal elements per interval, a
+ * quadratic predictor (the previous element's collocation polynomial, extrapolated to the new
+ * stage times) and refreshing_newton, which keeps dG/dX while max|G| falls fast enough.
+ * 3 stages (sine tests, the default): also
+ *   radau_err (X, x_in, u, p, h) -> RADAU5's embedded error estimate (NX)
+ * and elements of at most one output interval whose lengths the error estimate sets
+ * (step_control.h), solved by solve_element with the last LU factors held.
  */
 
 #include "radau_element.h"
 #ifndef SINE_INPUT
 #include "sample_input.h"
 #endif
+#if NSTAGES == 3
+#include "step_control.h"
+#endif
 
 #define MAX_NEWTON 100
 
 casadi_function radau_g, radau_gj, rig_force, rig_outputs;
 casadi_work radau_g_work, radau_gj_work, rig_force_work, rig_outputs_work;
+#if NSTAGES == 3
+casadi_function radau_err;
+casadi_work radau_err_work;
+#endif
 
+#if NSTAGES == 3 && !defined(SINE_INPUT)
+#error "measured inputs are integrated with 2-stage elements (the fit's sample map)"
+#endif
+
+#if NSTAGES == 2
 /* One element from x (replaced by its end state). inc holds the previous element's stage
  * increments X_i - x_in (zero at a start); its quadratic through (0, 1/3, 1), evaluated at
  * 4/3 and 2, is the first guess. Returns the element's residual. */
@@ -70,6 +86,8 @@ static double refined_step(Element *el, double *x, double *inc, double tau0, dou
   return (a > b || isnan(a)) ? a : b;
 }
 
+#endif
+
 static double force_at(Element *el, const double *state, double x, double v) {
   double force;
   const casadi_real *arg[4];
@@ -82,8 +100,14 @@ static double force_at(Element *el, const double *state, double x, double v) {
 
 /* The element of these rig tests, parameters p. Returns 0, or -1 without memory. */
 static int rig_element(Element *el, const double *p) {
+#if NSTAGES == 3
+  casadi_work *const works[5] = {radau_g_work, radau_gj_work, rig_force_work, rig_outputs_work,
+                                 radau_err_work};
+  if (element_init(el, radau_g, radau_gj, works, 5, TOLERANCE, MAX_NEWTON) != 0) return -1;
+#else
   casadi_work *const works[4] = {radau_g_work, radau_gj_work, rig_force_work, rig_outputs_work};
   if (element_init(el, radau_g, radau_gj, works, 4, TOLERANCE, MAX_NEWTON) != 0) return -1;
+#endif
   el->arg[3] = p;
   return 0;
 }
@@ -123,19 +147,105 @@ FDIDENT_EXPORT int outputs_at(int n, const double *states, const double *x, cons
  * (as Simulator.run_sine with CVODES), or max_cycles. Writes per run the states of the last
  * cycle on its grid (out[(points + 1) NX k ...], start included), the cycles simulated, the
  * last peak change [N] and the largest element residual. stats[0] += Newton steps, stats[1]
- * += restarts, stats[2] += refined elements. Returns 0, or -1 if out of memory. */
+ * += restarts, stats[2] += refined (2 stages) or rejected (3 stages) elements; with 3 stages
+ * also stats[3] += simplified-Newton steps, stats[4] += accepted elements. With 2 stages the
+ * elements are NE equal ones per output interval; with 3 stages they are error-controlled
+ * (rtol, atol on the scaled states), at most one output interval long. Returns 0, or -1 if
+ * out of memory. */
+#if NSTAGES == 3
+/* The 3-stage element from x over h (x replaced by its end state if accepted), from the
+ * stage guess in X. Returns its weighted error norm (RADAU5's estimate, weights
+ * 1 / (atol + rtol max(|x_in|, |x_out|))), INFINITY if it did not converge; *r gets its
+ * residual. */
+static double controlled_element(Element *el, double *X, double *x, double h, double rtol,
+                                 double atol, double *r) {
+  double e[NX];
+  casadi_real *res[1];
+  *r = refreshing_newton(el, X, x, h);
+  if (!(*r <= TOLERANCE)) return INFINITY;
+  res[0] = e;
+  element_call(el, radau_err, X, x, h, res);
+  double worst = 0.0;
+  for (int i = 0; i < NX; ++i) {
+    double size = fmax(fabs(x[i]), fabs(X[2 * NX + i]));
+    double ratio = fabs(e[i]) / (atol + rtol * size);
+    if (!(ratio <= worst)) worst = ratio; /* NaN sticks */
+  }
+  return worst;
+}
+
+/* One cycle of a sine test from x (replaced by its end state) in error-controlled 3-stage
+ * elements of at most h_max cycles (*h: the next length, kept from cycle to cycle; inc,
+ * *h_last: the last element's stage increments and length, for the guess). An element is
+ * accepted at an error norm <= 1, else retried shorter (step_control.h), down to 1e-6 of an
+ * output interval, where one that still does not converge ends the cycle. The states at the
+ * points + 1 output points i / points go to grid (NX each): an element's end state where it
+ * ends on the point, else its collocation polynomial (dense output). Returns the largest
+ * residual of the elements taken; counts[0] += accepted, counts[1] += rejected. */
+static double controlled_cycle(Element *el, StepControl *control, double *x, double *inc,
+                               double *h, double *h_last, int points, double h_max,
+                               double *tau_arg, double rtol, double atol, double *grid,
+                               long long *counts) {
+  const double h_min = 1e-6 / points;
+  double tau = 0.0, worst = 0.0, X[NS];
+  int next = 1; /* the next output point to fill */
+  memcpy(grid, x, NX * sizeof(double));
+  while (tau < 1.0) {
+    double left = 1.0 - tau, step = *h;
+    if (*h >= left * (1.0 - 1e-9)) step = left;   /* finish the cycle */
+    else if (*h > 0.5 * left) step = 0.5 * left; /* two equal pieces, not a sliver */
+    *tau_arg = tau;
+    predict_stages(X, x, inc, step, *h_last);
+    double r, err = controlled_element(el, X, x, step, rtol, atol, &r);
+    if (!(err <= 1.0) && step > h_min) { /* too long (or not converged): shorten, retry */
+      ++counts[1];
+      *h = step_rejected(control, step, err);
+      continue;
+    }
+    if (!(r <= worst)) worst = r;
+    if (!(r <= TOLERANCE)) return worst; /* not converged at the shortest length */
+    ++counts[0];
+    for (int i = 0; i < NS; ++i) inc[i] = X[i] - x[i % NX];
+    double end = step == left ? 1.0 : tau + step;
+    for (; next <= points && (double)next / points <= end + 1e-9 / points; ++next) {
+      double theta = ((double)next / points - tau) / step;
+      if (next == points || fabs(theta - 1.0) < 1e-9) memcpy(grid + NX * next, X + 2 * NX, NX * sizeof(double));
+      else collocation_state(grid + NX * next, x, inc, theta);
+    }
+    memcpy(x, X + 2 * NX, NX * sizeof(double));
+    tau = end;
+    *h_last = step;
+    *h = fmin(fmax(step_next(*h, step, step_accepted(control, step, err)), h_min), h_max);
+  }
+  return worst;
+}
+#endif
+
 FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, const double *x0,
-              const double *p, int points, int max_cycles, double steady, double *out,
-              int *cycles, double *change, double *residual, long long *stats) {
+              const double *p, int points, int max_cycles, double steady, double rtol,
+              double atol, double max_element, double *out, int *cycles, double *change, double *residual,
+              long long *stats) {
   Element wk;
   if (rig_element(&wk, p) != 0) return -1;
   const double h = 1.0 / ((double)points * NE); /* element length [cycles] */
   const double two_pi = 6.283185307179586;
   long long refined = 0;
+#if NSTAGES == 3
+  long long counts[2] = {0, 0}; /* accepted, rejected elements */
+  /* EXPERIMENT */
+#else
+  (void)rtol, (void)atol, (void)max_element;
+#endif
   for (int k = 0; k < n_runs; ++k) {
     double *grid = out + (size_t)(points + 1) * NX * k;
     double x[NX], inc[NS], u[3] = {amp[k], freq[k], 0.0};
     double previous[2] = {0.0, 0.0}, worst = 0.0;
+#if NSTAGES == 3
+    double h_next = fmin(h, max_element), h_last = h_next;
+    StepControl control;
+    step_control_init(&control, 4, h); /* RADAU5's estimate is O(h^4) */
+    wk.lu_valid = 0;
+#endif
     wk.arg[2] = u;
     memcpy(x, x0 + NX * k, sizeof x);
     memset(inc, 0, sizeof inc);
@@ -146,11 +256,21 @@ FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, 
       double peaks[2] = {-INFINITY, INFINITY};
       memcpy(grid, x, sizeof x);
       for (int i = 0; i <= points; ++i) {
+#if NSTAGES == 3
+        if (i == 0) {
+          double r = controlled_cycle(&wk, &control, x, inc, &h_next, &h_last, points,
+                                      max_element, &u[2], rtol, atol, grid, counts);
+          if (!(r <= worst)) worst = r;
+          if (!(worst <= TOLERANCE)) break;
+        }
+        memcpy(x, grid + NX * i, sizeof x); /* the end of the cycle at i = points */
+#else
         for (int e = 0; i > 0 && e < NE && worst <= TOLERANCE; ++e) {
           double r = refined_step(&wk, x, inc, ((double)(i - 1) * NE + e) * h, h, &u[2], 0,
                                   &refined);
           if (!(r <= worst)) worst = r; /* a NaN residual sticks */
         }
+#endif
         if (!(worst <= TOLERANCE)) break; /* not converged: the run stops and reports it */
         memcpy(grid + NX * i, x, sizeof x);
         double phase = two_pi * (double)i / points;
@@ -166,6 +286,10 @@ FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, 
     cycles[k] = cycle;
     residual[k] = worst;
   }
+#if NSTAGES == 3
+  refined = counts[1];
+  stats[3] += wk.simplified, stats[4] += counts[0];
+#endif
   count(&wk, refined, stats);
   element_free(&wk);
   return 0;

@@ -36,7 +36,7 @@ import numpy as np
 
 from fdident.integrate.build import shared_library
 from fdident.integrate.elements import generated_c, sample_element, sine_element
-from fdident.integrate.radau import c_defines
+from fdident.integrate.radau import c_defines, tableau
 from fdident.model.damper import OUTPUT_NAMES, DamperModel
 
 #: The orifice law's (u² + w²)^(±1/4) by square roots (1 ulp from pow, a third of the cost:
@@ -53,6 +53,9 @@ static inline double rig_pow(double x, double y) {
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 _INT_P = ctypes.POINTER(ctypes.c_int)
 _LONG_P = ctypes.POINTER(ctypes.c_longlong)
+#: The counts a run adds to ``stats`` (the last two: 3-stage sine tests only).
+_STATS = ("newton_iterations", "restarts", "refined_elements", "simplified_iterations",
+          "elements")  # fmt: skip
 
 
 def _pointer(array: np.ndarray):
@@ -65,35 +68,38 @@ class _Compiled:
     name = ""
     defines = ""
 
-    def __init__(self, model: DamperModel, elements: int, threads: int = 1):
+    def __init__(self, model: DamperModel, elements: int, threads: int = 1, stages: int = 2):
         self.model = model
         self.n_x = model.n_states
         self.elements = int(elements)
         self.threads = max(1, int(threads))
+        self.stages = int(stages)
         self._lib = ctypes.CDLL(str(shared_library(self.name, self.sources(), self.headers)))
-        self.stats = {"newton_iterations": 0, "restarts": 0, "refined_elements": 0}
+        self.stats = dict.fromkeys(_STATS, 0)
 
     @staticmethod
-    def _element_functions(model: DamperModel) -> list[ca.Function]:
+    def _element_functions(model: DamperModel, stages: int = 2) -> list[ca.Function]:
         raise NotImplementedError
 
-    headers = ("radau_element.h", "sample_input.h")
+    headers = ("radau_element.h", "sample_input.h", "step_control.h")
 
     def sources(self) -> dict[str, str]:
-        return self.library_sources(self.model, self.elements)
+        return self.library_sources(self.model, self.elements, self.stages)
 
     @classmethod
-    def library_sources(cls, model: DamperModel, elements: int) -> dict[str, str]:
+    def library_sources(cls, model: DamperModel, elements: int,
+                        stages: int = 2) -> dict[str, str]:  # fmt: skip
         """C files of the library: the generated element and rig functions, and the driver."""
         m = model
         point = [m.state, m.displacement, m.velocity, m.p]
-        element = cls._element_functions(model)
+        element = cls._element_functions(model, stages)
         functions = [*element, ca.Function("rig_force", point, [m.force(*point)]),
                      ca.Function("rig_outputs", point, [m.outputs(*point)])]  # fmt: skip
         n_inputs = element[0].size1_in(2)  # the element's input u
-        defines = (f"#define NX {m.n_states}\n#define NS {2 * m.n_states}\n"
+        defines = (f"#define NX {m.n_states}\n#define NS {stages * m.n_states}\n"
                    f"#define NY {len(OUTPUT_NAMES)}\n#define N_ELEMENT_INPUTS {n_inputs}\n"
-                   f"#define NE {int(elements)}\n{c_defines()}{cls.defines}")  # fmt: skip
+                   f"#define NE {int(elements)}\n{c_defines(tableau(stages))}"
+                   f"{cls.defines}")  # fmt: skip
         driver = files("fdident").joinpath("compiled.c").read_text()
         return {f"{cls.name}_element.c": generated_c(cls.name, functions, FAST_POW),
                 f"{cls.name}.c": defines + driver}  # fmt: skip
@@ -112,9 +118,8 @@ class _Compiled:
         return dict(zip(OUTPUT_NAMES, np.ascontiguousarray(y.T), strict=True))
 
     def _count(self, stats: np.ndarray) -> None:
-        self.stats["newton_iterations"] += int(stats[0])
-        self.stats["restarts"] += int(stats[1])
-        self.stats["refined_elements"] += int(stats[2])
+        for key, value in zip(_STATS, stats, strict=True):
+            self.stats[key] += int(value)
 
 
 @dataclass
@@ -135,8 +140,10 @@ class SampleMap(_Compiled):
     name = "sample_run"
 
     @staticmethod
-    def _element_functions(model: DamperModel) -> list[ca.Function]:
+    def _element_functions(model: DamperModel, stages: int = 2) -> list[ca.Function]:
         # The fit's element equations themselves (no sensitivities: no free parameters).
+        if stages != 2:
+            raise ValueError("measured inputs are integrated with the fit's 2-stage elements")
         return sample_element(model)[:2]
 
     def run(self, x0: np.ndarray, inputs: np.ndarray, p, n_cycle: int = 0,
@@ -162,7 +169,7 @@ class SampleMap(_Compiled):
             raise ValueError(f"a pre-roll of {n_cycle} samples from a record of {n}")
         start, states, residual = np.empty(self.n_x), np.empty((n, self.n_x)), np.empty(n)
         cycles, change, preroll = ctypes.c_int(0), ctypes.c_double(0), ctypes.c_double(0)
-        stats = np.zeros(3, dtype=np.int64)
+        stats = np.zeros(len(_STATS), dtype=np.int64)
         status = self._lib.measured_run(
             ctypes.c_int(n), ctypes.c_int(n_cycle), _pointer(x0), _pointer(u), _pointer(p),
             ctypes.c_int(max_cycles), ctypes.c_double(steady_tolerance), _pointer(start),
@@ -187,17 +194,20 @@ class SineRuns:
 
 
 class SineMap(_Compiled):
-    """Sine tests to periodic steady state (``elements`` per output interval), on threads."""
+    """Sine tests to periodic steady state, on threads: 2 stages, ``elements`` equal elements
+    per output interval; 3 stages, error-controlled elements (``rtol``, ``atol`` of
+    :meth:`run`), at most ``1 / elements`` of an output interval long."""
 
     name = "sine_runs"
     defines = "#define SINE_INPUT\n"
 
     @staticmethod
-    def _element_functions(model: DamperModel) -> list[ca.Function]:
-        return sine_element(model)
+    def _element_functions(model: DamperModel, stages: int = 2) -> list[ca.Function]:
+        return sine_element(model, stages)
 
     def run(self, amplitudes, frequencies, x0: np.ndarray, p, points: int, max_cycles: int,
-            steady_tolerance: float) -> SineRuns:  # fmt: skip
+            steady_tolerance: float, rtol: float = 1e-6, atol: float = 1e-8,
+            max_element: float = 1.0) -> SineRuns:  # fmt: skip
         """Simulate sine tests from ``x0`` (n_states, n) until their peaks settle.
 
         Parameters
@@ -213,6 +223,9 @@ class SineMap(_Compiled):
         max_cycles, steady_tolerance
             At most this many cycles; settled when both force peaks change less than
             ``steady_tolerance`` [N] from one cycle to the next.
+        rtol, atol, max_element
+            3 stages: error allowed per element, relative and absolute [MPa, cm³], and the
+            longest element [cycles] (2 stages: not used).
         """
         amp = np.ascontiguousarray(amplitudes, dtype=float).ravel()
         freq = np.ascontiguousarray(frequencies, dtype=float).ravel()
@@ -224,7 +237,7 @@ class SineMap(_Compiled):
         change, residual = np.empty(n), np.empty(n)
         # Interleaved shares: neighbouring runs of a plan cost alike.
         shares = [np.arange(i, n, self.threads) for i in range(min(self.threads, n))]
-        stats = [np.zeros(3, dtype=np.int64) for _ in shares]
+        stats = [np.zeros(len(_STATS), dtype=np.int64) for _ in shares]
 
         def share(i):
             idx = shares[i]
@@ -235,7 +248,9 @@ class SineMap(_Compiled):
             status = self._lib.sine_runs(
                 ctypes.c_int(idx.size), _pointer(a), _pointer(f), _pointer(x), _pointer(p),
                 ctypes.c_int(points), ctypes.c_int(max_cycles),
-                ctypes.c_double(steady_tolerance), _pointer(out), c.ctypes.data_as(_INT_P),
+                ctypes.c_double(steady_tolerance), ctypes.c_double(rtol), ctypes.c_double(atol),
+                ctypes.c_double(max_element),
+                _pointer(out), c.ctypes.data_as(_INT_P),
                 _pointer(d), _pointer(r), stats[i].ctypes.data_as(_LONG_P),
             )  # fmt: skip
             if status != 0:

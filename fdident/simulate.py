@@ -41,9 +41,23 @@ class SimulationSettings:
     integrator
         ``radau`` (default: compiled fixed-step Radau IIA, each element converged to
         1e-10), or the adaptive SUNDIALS references ``cvodes`` (BDF) and ``idas``.
+    sine_stages
+        ``radau``: stages of a sine test's Radau IIA elements: 2 (default: order 3,
+        ``elements_per_point`` equal elements) or 3 (order 5, error-controlled elements,
+        RADAU5's embedded estimate). On the Tab. 3 plan the order-5 elements were not
+        cheaper at the same peak accuracy: the valves' opening points bound the element
+        length whatever the order (README, "Performance") [-].
+    sine_tolerance
+        ``radau``, 3 stages: error allowed per element, relative; the absolute one is 1 % of
+        it in the scaled states [MPa, cm³], the ratio of ``rtol``/``atol``. 3e-6 is the
+        loosest of 1e-3 … 1e-7 whose peak error on the plan's representative runs stays
+        within CVODES 1e-6's (1.7e-4 N against 1.6e-3 N; 1e-5 gave 3.3e-3 N) [-].
+    sine_max_element
+        ``radau``, 3 stages: longest element, in output intervals; the states at output points
+        inside an element come from its collocation polynomial [-].
     elements_per_point
-        ``radau``: Radau elements per output interval of a sine test (``points_per_cycle``
-        of them per cycle) [-].
+        ``radau``, 2 stages: Radau elements per output interval of a sine test
+        (``points_per_cycle`` of them per cycle) [-].
     sample_element
         ``radau``: longest Radau element of a measured input [s]; a sample interval dt is
         split into ⌈0.99·dt / sample_element⌉ elements (3 at 1 kHz: peaks within 0.36 N of a
@@ -66,6 +80,9 @@ class SimulationSettings:
     """
 
     integrator: str = "radau"
+    sine_stages: int = 2
+    sine_tolerance: float = 3e-6
+    sine_max_element: float = 16.0
     elements_per_point: int = 2
     sample_element: float = 1.0 / 3000.0
     threads: int = 2
@@ -86,6 +103,8 @@ class SimulationSettings:
             value = getattr(self, f.name)
             if f.name != "integrator" and not value > 0:
                 raise ConfigError(f"setting {f.name}={value!r} must be positive")
+        if self.sine_stages not in (2, 3):
+            raise ConfigError(f"sine_stages must be 2 or 3, got {self.sine_stages!r}")
         if self.points_per_cycle < 8:
             raise ConfigError("points_per_cycle must be at least 8")
         return self
@@ -214,7 +233,8 @@ class Simulator:
         from fdident.compiled import SineMap
 
         s = self.settings
-        return SineMap(self.model, elements=s.elements_per_point, threads=s.threads)
+        elements = s.elements_per_point if s.sine_stages == 2 else 1
+        return SineMap(self.model, elements=elements, threads=s.threads, stages=s.sine_stages)
 
     @cached_property
     def _sample_maps(self) -> dict:
@@ -354,7 +374,9 @@ class Simulator:
         start = np.tile(self.model.initial_state(params)[:, None], len(runs))
         out = self._sine_map.run([r.amplitude for r in runs], [r.frequency for r in runs],
                                  start, p, s.points_per_cycle, s.max_cycles,
-                                 s.steady_tolerance)  # fmt: skip
+                                 s.steady_tolerance, s.sine_tolerance,
+                                 0.01 * s.sine_tolerance,
+                                 s.sine_max_element / s.points_per_cycle)  # fmt: skip
         results = []
         for k, run in enumerate(runs):
             if not out.residual[k] <= RADAU_TOLERANCE:

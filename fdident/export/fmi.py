@@ -10,7 +10,8 @@ C library and the FMI headers, shipped beside them):
 - ``fdident_model.h``: sizes, the parameters' start values, the Co-Simulation tolerances, the
   instantiation token and which interfaces the FMU has (``FDIDENT_HAS_ME``/``_CS``);
 - ``fmu_core.h``: the instance (variables by value reference, the Co-Simulation step with
-  error control) over fdident's element solver ``radau_element.h`` (copied as it is);
+  error control) over fdident's element solver ``radau_element.h`` and step-size controller
+  ``step_control.h`` (copied as they are);
 - ``fmi2.c`` or ``fmi3.c``: the FMI 2.0 or 3.0 functions around the core.
 
 Only the two ``.c`` files are compiled (``buildDescription.xml`` for FMI 3.0,
@@ -194,6 +195,7 @@ def write_sources(folder: Path, version: str, interfaces: tuple[str, ...], param
         "fdident_model.c": model_c,
         "fdident_model.h": header,
         "radau_element.h": header_text("radau_element.h"),
+        "step_control.h": header_text("step_control.h"),
         "fmu_core.h": files("fdident.export").joinpath("c", "fmu_core.h").read_text(),
         wrapper: files("fdident.export").joinpath("c", wrapper).read_text(),
     }

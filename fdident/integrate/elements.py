@@ -21,7 +21,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from fdident.integrate.radau import RADAU2
+from fdident.integrate.radau import RADAU2, RADAU3_ESTIMATE, RADAU3_GAMMA0, tableau
 
 #: Names of the element functions, in the order :func:`sample_element` returns them.
 FUNCTION_NAMES = ("radau_g", "radau_gj", "radau_gp")
@@ -57,8 +57,9 @@ def sample_element(model, free_index=()) -> list[ca.Function]:
     ]
 
 
-def sine_element(model) -> list[ca.Function]:
-    """G and (G, ∂G/∂X) of one element of a sine test x(t) = a·sin(2πft).
+def sine_element(model, stages: int = 2) -> list[ca.Function]:
+    """G and (G, ∂G/∂X) of one element of a sine test x(t) = a·sin(2πft), ``stages`` stages;
+    with 3 stages also the embedded error estimate ``radau_err`` (RADAU5's).
 
     The input is u = (amplitude [m], frequency [Hz], τ₀): time is normalised, τ = f·t, τ₀ is
     the element's start, and the displacement and velocity are the analytic sine at the stage
@@ -67,9 +68,13 @@ def sine_element(model) -> list[ca.Function]:
         G_i = M⁻¹·(Q(X_i, x_i) − Q(x_in, x₀) − (h/f)·Σ_j a_ij·[b(X_j, x_j, v_j) + ∂Q/∂x·v_j]),
 
     the collocated form of d/dt Q(X, x(t)) = M·Ẋ + ∂Q/∂x·ẋ, which is the model's ODE M·Ẋ = b.
+    The estimate (:data:`fdident.integrate.radau.RADAU3_ESTIMATE`) is taken in the same form,
+    the increments Z_i being ΔQ_i = Q(X_i, x_i) − Q(x_in, x₀) and F the rate above per unit τ:
+
+        err = (M − γ₀h·∂F/∂X)⁻¹·γ₀·(h·F(x_in, τ₀) + Σ_i d_i·ΔQ_i)   [MPa, cm³].
     """
-    m, n_x = model, model.n_states
-    stages, x_in = ca.SX.sym("X", 2 * n_x), ca.SX.sym("x_in", n_x)
+    m, n_x, table = model, model.n_states, tableau(stages)
+    stages_, x_in = ca.SX.sym("X", stages * n_x), ca.SX.sym("x_in", n_x)
     u, p, h = ca.SX.sym("u", 3), m.p, ca.SX.sym("h")
     amplitude, frequency, tau0 = u[0], u[1], u[2]
     omega = 2 * np.pi
@@ -77,27 +82,43 @@ def sine_element(model) -> list[ca.Function]:
     def displacement(tau):  # x [m] and v [m/s] at normalised time τ
         return amplitude * ca.sin(omega * tau), omega * frequency * amplitude * ca.cos(omega * tau)
 
-    stage = [stages[i * n_x : (i + 1) * n_x] for i in range(2)]
-    q_in = m.storage(x_in, displacement(tau0)[0], p)
+    dq_dx = ca.jacobian(m.storage(m.state, m.displacement, p), m.displacement)
+
+    def rate(state, xi, vi):  # dQ/dτ along the sine
+        q_x = ca.substitute(dq_dx, ca.vertcat(m.state, m.displacement), ca.vertcat(state, xi))
+        return (m.flux(state, xi, vi, p) + q_x * vi) / frequency
+
+    stage = [stages_[i * n_x : (i + 1) * n_x] for i in range(stages)]
+    x0, v0 = displacement(tau0)
+    q_in = m.storage(x_in, x0, p)
     scale = ca.jacobian(q_in, x_in)
     stored, rates = [], []
-    dq_dx = ca.jacobian(m.storage(m.state, m.displacement, p), m.displacement)
-    for i in range(2):
-        xi, vi = displacement(tau0 + RADAU2.c[i] * h)
+    for i in range(stages):
+        xi, vi = displacement(tau0 + table.c[i] * h)
         stored.append(m.storage(stage[i], xi, p))
-        q_x = ca.substitute(dq_dx, ca.vertcat(m.state, m.displacement),
-                            ca.vertcat(stage[i], xi))  # fmt: skip
-        rates.append((m.flux(stage[i], xi, vi, p) + q_x * vi) / frequency)  # per unit τ
-    a = RADAU2.a
+        rates.append(rate(stage[i], xi, vi))  # per unit τ
+    a = table.a
+
+    def quadrature(i):
+        total = a[i][0] * rates[0] + a[i][1] * rates[1]
+        return total + a[i][2] * rates[2] if stages == 3 else total
+
     g = ca.vertcat(*[
-        ca.solve(scale, stored[i] - q_in - h * (a[i][0] * rates[0] + a[i][1] * rates[1]))
-        for i in range(2)
+        ca.solve(scale, stored[i] - q_in - h * quadrature(i)) for i in range(stages)
     ])  # fmt: skip
-    args = [stages, x_in, u, p, h]
-    return [
+    args = [stages_, x_in, u, p, h]
+    functions = [
         ca.Function("radau_g", args, [g]),
-        ca.Function("radau_gj", args, [g, ca.densify(ca.jacobian(g, stages))]),
+        ca.Function("radau_gj", args, [g, ca.densify(ca.jacobian(g, stages_))]),
     ]
+    if stages == 3:
+        d, gamma = RADAU3_ESTIMATE, RADAU3_GAMMA0
+        rate_in = rate(x_in, x0, v0)
+        increments = [stored[i] - q_in for i in range(3)]
+        combination = h * rate_in + sum(d[i] * increments[i] for i in range(3))
+        filter_ = scale - gamma * h * ca.jacobian(rate_in, x_in)
+        functions.append(ca.Function("radau_err", args, [ca.solve(filter_, gamma * combination)]))
+    return functions
 
 
 def generated_c(name: str, functions, prefix: str = "") -> str:

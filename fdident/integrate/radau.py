@@ -52,6 +52,20 @@ RADAU3 = Tableau(
     ),
 )
 
+_U1 = 30.0 / (6.0 + 81.0 ** (1.0 / 3.0) - 9.0 ** (1.0 / 3.0))
+#: RADAU5's embedded estimate for RADAU3 (Hairer & Wanner IV.8, Eqs. 8.19–8.20, and their
+#: radau5.f): with Z_i = X_i − x_in the stage increments and J = ∂f/∂x at x_in,
+#:
+#:     err = (I − γ₀hJ)⁻¹·γ₀·(h·f(x_in) + Σ_i d_i·Z_i),
+#:
+#: γ₀ = 1/λ, λ the real eigenvalue of A⁻¹, d = (−(13 + 7√6)/3, (−13 + 7√6)/3, −1/3). It is the
+#: difference of an embedded order-3 solution (weights γ₀ at the node 0 and b̂ at the stages)
+#: from the order-5 one, O(h⁴); the factor (I − γ₀hJ)⁻¹ keeps it bounded on stiff components.
+RADAU3_GAMMA0 = 1.0 / _U1
+RADAU3_ESTIMATE = (-(13.0 + 7.0 * _S6) / 3.0, (-13.0 + 7.0 * _S6) / 3.0, -1.0 / 3.0)
+#: Radau IIA tableaux by their number of stages.
+TABLEAUX = {2: RADAU2, 3: RADAU3}
+
 #: A damper element is converged when its largest stage residual max|G| is at most this, in
 #: the scaled state units [MPa, cm³]: the fit's sample map, the compiled simulation and the
 #: test design all use it (passed to C as ``TOLERANCE``).
@@ -59,5 +73,13 @@ TOLERANCE = 1e-10
 
 
 def c_defines(tableau: Tableau = RADAU2) -> str:
-    """#defines of the damper's element solver: its tolerance and the tableau's nodes."""
-    return f"#define TOLERANCE {TOLERANCE!r}\n" + tableau.c_defines()
+    """#defines of the damper's element solver: its tolerance, stages and the tableau's nodes."""
+    stages = "" if tableau is RADAU2 else f"#define NSTAGES {tableau.stages}\n"
+    return f"#define TOLERANCE {TOLERANCE!r}\n{stages}" + tableau.c_defines()
+
+
+def tableau(stages: int) -> Tableau:
+    """The Radau IIA tableau of ``stages`` (2 or 3) stages."""
+    if stages not in TABLEAUX:
+        raise ValueError(f"Radau IIA with {stages} stages: only 2 and 3 are provided")
+    return TABLEAUX[stages]

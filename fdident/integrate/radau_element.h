@@ -3,7 +3,8 @@
  * fdident/compiled.c; the quarter car, fdident/ride/radau_car.c).
  *
  * A driver #defines, before including this header,
- *   NX  states of the model, NS = 2 NX  stage unknowns (2 stages),
+ *   NX  states of the model, NSTAGES  stages (2 if not defined; 2 or 3),
+ *   NS = NSTAGES NX  stage unknowns,
  * and reaches its element's equations, CasADi-generated C in their own translation unit,
  * through the pointers of an Element:
  *   g  (X, x_in, a2, a3, h, a5 ...) -> G                 (NS)
@@ -24,6 +25,8 @@
  *   solve_element       simplified Newton if held factors fit, full Newton from the guess,
  *                       from x_in, then from the end of three sub-elements of h/3
  *                       (recursively, MAX_DEPTH levels; a shifted start time if `time`);
+ *   predict_stages      the first guess of an error-controlled integrator: the previous
+ *                       element's collocation polynomial extrapolated;
  *   refreshing_newton   Newton steps that refresh dG/dX only when max|G| falls by less than
  *                       REFRESH per step (MAX_STEPS), then solve_element from the guess.
  *
@@ -38,8 +41,14 @@
 #include <stdlib.h>
 #include <string.h>
 
+#ifndef NSTAGES
+#define NSTAGES 2
+#endif
 #if !defined(NX) || !defined(NS)
-#error "define NX (states) and NS (2 NX stage unknowns) before including radau_element.h"
+#error "define NX (states) and NS (NSTAGES NX stage unknowns) before including radau_element.h"
+#endif
+#if NS != NSTAGES * NX || (NSTAGES != 2 && NSTAGES != 3)
+#error "NS must be NSTAGES NX, with 2 or 3 stages"
 #endif
 
 /* CasADi's types (as in its generated code). */
@@ -264,23 +273,24 @@ static inline double solve_element(Element *el, double *X, const double *xin, do
   r = newton(el, X, xin, h);
   if (r <= el->tol) return r;
   ++el->restarts;
-  for (int s = 0; s < 2; ++s) memcpy(X + s * NX, xin, NX * sizeof(double));
+  for (int s = 0; s < NSTAGES; ++s) memcpy(X + s * NX, xin, NX * sizeof(double));
   r = newton(el, X, xin, h);
   if (r <= el->tol || depth >= MAX_DEPTH) return r;
   {
-    /* Three sub-elements of h/3: their states at h/3 and h are the guess for (X1, X2). */
-    double sub[NS], y[NX], y_third[NX], start = el->time ? *el->time : 0.0;
+    /* Three sub-elements of h/3: their end states are the guess for the stages (2 stages,
+     * c = 1/3, 1: the states at h/3 and h; 3 stages: at h/3, 2h/3 and h). */
+    double sub[NS], y[NX], ends[3][NX], start = el->time ? *el->time : 0.0;
     memcpy(y, xin, sizeof y);
     for (int k = 0; k < 3; ++k) {
-      for (int s = 0; s < 2; ++s) memcpy(sub + s * NX, y, sizeof y);
+      for (int s = 0; s < NSTAGES; ++s) memcpy(sub + s * NX, y, sizeof y);
       if (el->time) *el->time = start + k * h / 3.0;
       solve_element(el, sub, y, h / 3.0, depth + 1);
-      memcpy(y, sub + NX, sizeof y);
-      if (k == 0) memcpy(y_third, y, sizeof y);
+      memcpy(y, sub + (NSTAGES - 1) * NX, sizeof y);
+      memcpy(ends[k], y, sizeof y);
     }
     if (el->time) *el->time = start;
-    memcpy(X, y_third, sizeof y_third);
-    memcpy(X + NX, y, sizeof y);
+    for (int s = 0; s < NSTAGES; ++s)
+      memcpy(X + s * NX, ends[NSTAGES == 2 ? 2 * s : s], sizeof y);
   }
   return newton(el, X, xin, h);
 }
@@ -308,6 +318,44 @@ static inline double refreshing_newton(Element *el, double *X, const double *xin
   if (r <= el->tol) return r;
   memcpy(X, guess, sizeof guess);
   return solve_element(el, X, xin, h, 0);
+}
+
+#if NSTAGES == 3
+/* The collocation polynomial of a 3-stage element from x_in with stage increments inc
+ * (X_i - x_in at the nodes STAGE_C1 .. STAGE_C3, #defined by the driver) at the fraction
+ * theta of its length (theta > 1: extrapolated), into y. */
+static inline void collocation_state(double *y, const double *xin, const double *inc,
+                                     double theta) {
+  const double c[3] = {STAGE_C1, STAGE_C2, STAGE_C3};
+  double l[3];
+  for (int j = 0; j < 3; ++j) { /* Lagrange basis of the nodes (0, c1, c2, c3) */
+    l[j] = theta / c[j];
+    for (int m = 0; m < 3; ++m)
+      if (m != j) l[j] *= (theta - c[m]) / (c[j] - c[m]);
+  }
+  for (int i = 0; i < NX; ++i)
+    y[i] = xin[i] + l[0] * inc[i] + l[1] * inc[NX + i] + l[2] * inc[2 * NX + i];
+}
+#endif
+
+/* First guess for the stages of an element of length `step` from y: the previous element's
+ * collocation polynomial (through 0 at its start and its stage increments inc at the nodes
+ * c), of length h_last, extrapolated to this element's stage times (3 stages: the nodes
+ * STAGE_C1 .. STAGE_C3 #defined by the driver). */
+static inline void predict_stages(double *X, const double *y, const double *inc, double step,
+                           double h_last) {
+#if NSTAGES == 2
+  for (int k = 0; k < 2; ++k) {
+    double t = 1.0 + (step / h_last) * (k == 0 ? 1.0 / 3.0 : 1.0);
+    double l1 = -4.5 * t * (t - 1.0), l2 = 1.5 * t * (t - 1.0 / 3.0) - 1.0;
+    for (int i = 0; i < NX; ++i) X[k * NX + i] = y[i] + l1 * inc[i] + l2 * inc[NX + i];
+  }
+#else
+  const double c[3] = {STAGE_C1, STAGE_C2, STAGE_C3};
+  double x_last[NX]; /* the previous element's start: y - its last increment */
+  for (int i = 0; i < NX; ++i) x_last[i] = y[i] - inc[2 * NX + i];
+  for (int k = 0; k < 3; ++k) collocation_state(X + k * NX, x_last, inc, 1.0 + (step / h_last) * c[k]);
+#endif
 }
 
 #endif /* FDIDENT_RADAU_ELEMENT_H */

@@ -116,6 +116,9 @@ class SolverSettings:
         gives 2.5e-4).
     max_step
         Longest Radau element [s].
+    radau_stages
+        Stages of the Radau IIA elements: 3 (default, order 5, RADAU5's embedded estimate)
+        or 2 (order 3, an embedded order-2 estimate) [-].
     """
 
     relative_tolerance: float = 1e-6
@@ -124,6 +127,7 @@ class SolverSettings:
     method: str = "radau"
     radau_tolerance: float = 2.5e-5
     max_step: float = 1e-3
+    radau_stages: int = 3
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` for non-positive tolerances or step caps."""
@@ -139,6 +143,8 @@ class SolverSettings:
             raise ConfigError(
                 f"solver.radau_tolerance must be in (0, 1), got {self.radau_tolerance}"
             )
+        if self.radau_stages not in (2, 3):
+            raise ConfigError(f"solver.radau_stages must be 2 or 3, got {self.radau_stages!r}")
 
 
 @dataclass(frozen=True)
@@ -176,6 +182,7 @@ _SOLVER_KEYS = {
     "method",
     "radau_tolerance",
     "max_step",
+    "radau_stages",
 }
 _TOP_KEYS = {"description", "source", "quarter_car", "end_stops", "tyre", "solver"}
 

@@ -442,7 +442,7 @@ class QuarterCar:
             from fdident.ride.radau_car import RadauCar
 
             try:
-                self._stepper = RadauCar(self)
+                self._stepper = RadauCar(self, stages=self.config.solver.radau_stages)
             except BuildError as exc:
                 warnings.warn(f"{exc}; the quarter car falls back to CVODES", stacklevel=2)
                 self._stepper = False

@@ -6,8 +6,10 @@
  *   car_err (X, y_in, road, p, h, tau0) -> embedded error      (NX)
  *   car_out (y, x0, p)                  -> outputs             (NO)
  * with G the stage equations of one element of length h that starts tau0 seconds into a
- * sample interval (road = its cubic Hermite coefficients), and #defines NX (states),
- * NS = 2 NX, NO (outputs), NEWTON_FRACTION.
+ * sample interval (road = its cubic Hermite coefficients), and #defines NX (states), NSTAGES
+ * (2: order 3; 3: order 5), NS = NSTAGES NX, NO (outputs), NEWTON_FRACTION and the nodes
+ * STAGE_C1 .. STAGE_C<NSTAGES>. The element lengths come from the embedded estimate through
+ * fdident's step-size controller (step_control.h: Gustafsson's predictive controller).
  *
  * The elements are solved by the element solver of every Radau integrator in fdident
  * (radau_element.h), here with the LU factors of the last Jacobian held for simplified Newton
@@ -20,8 +22,15 @@
  */
 
 #include "radau_element.h"
+#include "step_control.h"
 
 #define MAX_NEWTON 50
+#if NSTAGES == 2
+#define ESTIMATE_ORDER 3 /* the embedded order-2 estimate is O(h^3) */
+#else
+#define ESTIMATE_ORDER 4 /* RADAU5's embedded order-3 estimate is O(h^4) */
+#endif
+
 
 casadi_function car_g, car_gj, car_err, car_out;
 casadi_work car_g_work, car_gj_work, car_err_work, car_out_work;
@@ -40,7 +49,7 @@ static double error_norm(Car *wk, const double *X, const double *yin, double h) 
   element_call(&wk->el, car_err, X, yin, h, res);
   double worst = 0.0;
   for (int i = 0; i < NX; ++i) {
-    double size = fmax(fabs(yin[i]), fabs(X[NX + i]));
+    double size = fmax(fabs(yin[i]), fabs(X[(NSTAGES - 1) * NX + i]));
     double ratio = fabs(e[i]) / (wk->atol + wk->rtol * size);
     if (isnan(ratio)) return NAN;
     if (ratio > worst) worst = ratio;
@@ -73,7 +82,8 @@ FDIDENT_EXPORT int car_radau(int n_samples, double dt, double max_step, double r
   wk->rtol = rtol, wk->atol = atol;
   const double h_min = 1e-6 * dt;
   double y[NX], X[NS], inc[NS], h = fmin(max_step, dt), h_last = h;
-  double h_accepted = h, err_last = 0.0; /* last accepted element and its error norm */
+  StepControl control;
+  step_control_init(&control, ESTIMATE_ORDER, h);
   long long accepted = 0, rejected = 0, forced = 0;
   memcpy(y, y0, sizeof y);
   memcpy(states, y, sizeof y);
@@ -88,18 +98,12 @@ FDIDENT_EXPORT int car_radau(int n_samples, double dt, double max_step, double r
       else if (h > 0.5 * left) step = 0.5 * left; /* two equal pieces, not a sliver */
       wk->tau0 = tau;
       for (int i = 0; i < NX; ++i) wk->el.weight[i] = 1.0 / (atol + rtol * fabs(y[i]));
-      /* First guess: the previous element's collocation polynomial through y_prev, Y1, Y2
-       * (nodes 0, 1/3, 1 of its length), extrapolated to this element's stage times. */
-      for (int k = 0; k < 2; ++k) {
-        double t = 1.0 + (step / h_last) * (k == 0 ? 1.0 / 3.0 : 1.0);
-        double l1 = -4.5 * t * (t - 1.0), l2 = 1.5 * t * (t - 1.0 / 3.0) - 1.0;
-        for (int i = 0; i < NX; ++i) X[k * NX + i] = y[i] + l1 * inc[i] + l2 * inc[NX + i];
-      }
+      predict_stages(X, y, inc, step, h_last);
       double r = solve_element(&wk->el, X, y, step, 0);
       double err = r <= NEWTON_FRACTION ? error_norm(wk, X, y, step) : INFINITY;
       if (!(err <= 1.0) && step > h_min) { /* too long (or not converged): shorten, retry */
         ++rejected;
-        h = step * (err < INFINITY ? fmax(0.2, 0.9 * pow(err, -1.0 / 3.0)) : 0.25);
+        h = step_rejected(&control, step, err);
         continue;
       }
       if (isnan(r) || r > worst) worst = r;
@@ -107,17 +111,10 @@ FDIDENT_EXPORT int car_radau(int n_samples, double dt, double max_step, double r
       ++accepted;
       if (err > 1.0) ++forced; /* at the shortest element and still above tolerance */
       for (int i = 0; i < NS; ++i) inc[i] = X[i] - y[i % NX];
-      memcpy(y, X + NX, sizeof y);
+      memcpy(y, X + (NSTAGES - 1) * NX, sizeof y);
       tau = step == left ? dt : tau + step;
       h_last = step;
-      /* Gustafsson's predictive controller (Hairer & Wanner IV.8, Eq. 8.25): the smaller of
-       * the standard factor and the one that extrapolates the error's trend. */
-      double grow = err > 0 ? 0.9 * pow(err, -1.0 / 3.0) : 4.0;
-      if (err > 0 && err_last > 0)
-        grow = fmin(grow, grow * (step / h_accepted) * cbrt(err_last / err));
-      grow = fmin(4.0, fmax(0.2, grow));
-      h_accepted = step, err_last = fmax(err, 1e-2);
-      if (grow < 1.0 || grow > 1.2) h = step * grow; /* else keep h (and the LU) */
+      h = step_next(h, step, step_accepted(&control, step, err));
       h = fmin(fmax(h, h_min), max_step);
     }
     memcpy(states + NX * (long long)(s + 1), y, sizeof y);

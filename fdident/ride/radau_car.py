@@ -40,9 +40,8 @@ import numpy as np
 from fdident.errors import SimulationError
 from fdident.integrate.build import shared_library
 from fdident.integrate.elements import generated_c
-from fdident.integrate.radau import RADAU2
+from fdident.integrate.radau import RADAU3_ESTIMATE, RADAU3_GAMMA0, tableau
 
-RADAU_C, RADAU_A = RADAU2.c, RADAU2.a
 #: Converged: largest stage residual, each state's in units of its error tolerance
 #: atol + rtol·|y_in| (passed to ``radau_car.c``).
 NEWTON_FRACTION = 0.01
@@ -66,51 +65,66 @@ def elevation_at(road, tau):
     return road[0] + tau * (road[1] + tau * (road[2] + tau * road[3]))
 
 
-def element_functions(car) -> list[ca.Function]:
-    """car_g, car_gj, car_err and car_out of one element (``radau_car.c``)."""
+def element_functions(car, stages: int = 3) -> list[ca.Function]:
+    """car_g, car_gj, car_err and car_out of one element of ``stages`` stages (``radau_car.c``)."""
+    table = tableau(stages)
     n_x, n_car = car.n_states, len(car.CAR_PARAMETERS)
-    stages, y_in = ca.SX.sym("Y", 2 * n_x), ca.SX.sym("y_in", n_x)
+    stages_, y_in = ca.SX.sym("Y", stages * n_x), ca.SX.sym("y_in", n_x)
     road, p = ca.SX.sym("road", 4), ca.SX.sym("p", n_car + car.n_damper_parameters)
     h, tau0 = ca.SX.sym("h"), ca.SX.sym("tau0")
     car_p, damper_p = p[:n_car], p[n_car:]
-    stage = [stages[i * n_x : (i + 1) * n_x] for i in range(2)]
+    stage = [stages_[i * n_x : (i + 1) * n_x] for i in range(stages)]
     balances = []
-    for i in range(2):
-        elevation = elevation_at(road, tau0 + RADAU_C[i] * h)
+    for i in range(stages):
+        elevation = elevation_at(road, tau0 + table.c[i] * h)
         balances.append(car.balances(stage[i], elevation, car_p, damper_p))
     q_in, _ = car.balances(y_in, road[0], car_p, damper_p)
     scale = ca.jacobian(q_in, y_in)  # M = ∂Q/∂y at y_in: G in state units
     flux = [b[1] for b in balances]
+    a = table.a
+
+    def quadrature(i):
+        total = a[i][0] * flux[0] + a[i][1] * flux[1]
+        return total + a[i][2] * flux[2] if stages == 3 else total
+
     g = ca.vertcat(*[
-        ca.solve(scale, balances[i][0] - q_in
-                 - h * (RADAU_A[i][0] * flux[0] + RADAU_A[i][1] * flux[1]))
-        for i in range(2)
+        ca.solve(scale, balances[i][0] - q_in - h * quadrature(i)) for i in range(stages)
     ])  # fmt: skip
-    # Embedded order-2 estimate over the nodes (0, 1/3, 1): h·(2/3 F(y_in) − F₁ + 1/3 F₂),
-    # the difference of the Radau weights from an order-2 quadrature; in state units.
-    # At the solved stages h·F = A⁻¹·ΔQ (ΔQ_i = Q(Y_i) − Q(y_in), A⁻¹ = [3/2 1/2; −9/2 5/2]),
-    # so −h·F₁ + h·F₂/3 = −3 ΔQ₁ + ΔQ₂/3 and the stage fluxes need not be evaluated again.
     _, flux_in = car.balances(y_in, elevation_at(road, tau0), car_p, damper_p)
-    stored = [balances[i][0] - q_in for i in range(2)]
-    error = ca.solve(scale, 2.0 / 3.0 * h * flux_in - 3.0 * stored[0] + stored[1] / 3.0)
-    args = [stages, y_in, road, p, h, tau0]
+    stored = [balances[i][0] - q_in for i in range(stages)]
+    if stages == 2:
+        # Embedded order-2 estimate over the nodes (0, 1/3, 1): h·(2/3 F(y_in) − F₁ + 1/3 F₂),
+        # the difference of the Radau weights from an order-2 quadrature; in state units.
+        # At the solved stages h·F = A⁻¹·ΔQ (ΔQ_i = Q(Y_i) − Q(y_in), A⁻¹ = [3/2 1/2; −9/2 5/2]),
+        # so −h·F₁ + h·F₂/3 = −3 ΔQ₁ + ΔQ₂/3 and the stage fluxes need not be evaluated again.
+        error = ca.solve(scale, 2.0 / 3.0 * h * flux_in - 3.0 * stored[0] + stored[1] / 3.0)
+    else:
+        # RADAU5's estimate (fdident.integrate.radau.RADAU3_ESTIMATE) in conservation form:
+        # the increments Z_i are ΔQ_i, and (I − γ₀hJ)⁻¹ with J = M⁻¹·∂F/∂y is, applied to
+        # M⁻¹·(..), (M − γ₀h·∂F/∂y)⁻¹·(..): state units.
+        d, gamma = RADAU3_ESTIMATE, RADAU3_GAMMA0
+        combination = h * flux_in + d[0] * stored[0] + d[1] * stored[1] + d[2] * stored[2]
+        filter_ = scale - gamma * h * ca.jacobian(flux_in, y_in)
+        error = ca.solve(filter_, gamma * combination)
+    args = [stages_, y_in, road, p, h, tau0]
     state, x0 = ca.SX.sym("y", n_x), ca.SX.sym("x0")
     outputs = car.output_function(state, x0, car_p, damper_p)
     return [
         ca.Function("car_g", args, [g]),
-        ca.Function("car_gj", args, [g, ca.densify(ca.jacobian(g, stages))]),
+        ca.Function("car_gj", args, [g, ca.densify(ca.jacobian(g, stages_))]),
         ca.Function("car_err", args, [error]),
         ca.Function("car_out", [state, x0, p], [ca.densify(outputs)]),
     ]
 
 
-def library_sources(car) -> dict[str, str]:
+def library_sources(car, stages: int = 3) -> dict[str, str]:
     """C files of the quarter car's library: the generated element and outputs, the driver."""
     n_x = car.n_states
-    defines = (f"#define NX {n_x}\n#define NS {2 * n_x}\n#define NO {N_OUTPUTS}\n"
-               f"#define NEWTON_FRACTION {NEWTON_FRACTION!r}\n")  # fmt: skip
+    defines = (f"#define NX {n_x}\n#define NSTAGES {stages}\n#define NS {stages * n_x}\n"
+               f"#define NO {N_OUTPUTS}\n#define NEWTON_FRACTION {NEWTON_FRACTION!r}\n"
+               f"{tableau(stages).c_defines()}")  # fmt: skip
     driver = files("fdident.ride").joinpath("radau_car.c").read_text()
-    return {"radau_car_element.c": generated_c("radau_car", element_functions(car)),
+    return {"radau_car_element.c": generated_c("radau_car", element_functions(car, stages)),
             "radau_car.c": defines + driver}  # fmt: skip
 
 
@@ -131,17 +145,19 @@ class RadauCar:
         caller falls back to CVODES) or if the compiler fails.
     """
 
-    def __init__(self, car, progress=None):
+    def __init__(self, car, progress=None, stages: int = 3):
         self.n_x = car.n_states
+        self.stages = stages
         self.n_parameters = len(car.CAR_PARAMETERS) + car.n_damper_parameters
-        library = shared_library("radau_car", self.sources(car), ("radau_element.h",), progress)
+        headers = ("radau_element.h", "step_control.h")
+        library = shared_library("radau_car", self.sources(car), headers, progress)
         self._lib = ctypes.CDLL(str(library))
         self._lib.car_radau.restype = ctypes.c_int
         self.stats = dict.fromkeys(_STATS, 0)
 
     def sources(self, car) -> dict[str, str]:
         """C files of the library (:func:`library_sources`)."""
-        return library_sources(car)
+        return library_sources(car, self.stages)
 
     def run(self, initial, hermite, road, p, step: float, solver):
         """Integrate over every sample interval.

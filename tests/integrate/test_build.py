@@ -128,8 +128,10 @@ def all_sources():
         ("radau_map", library_sources(model, free, 2), HEADERS),
         ("radau_map_nofree", library_sources(model, [], 3), HEADERS),
         ("sine_runs", SineMap.library_sources(model, 2), SineMap.headers),
+        ("sine_runs_3", SineMap.library_sources(model, 1, 3), SineMap.headers),
         ("sample_run", SampleMap.library_sources(model, 3), SampleMap.headers),
-        ("radau_car", radau_car.library_sources(car), ("radau_element.h",)),
+        ("radau_car", radau_car.library_sources(car), ("radau_element.h", "step_control.h")),
+        ("radau_car_2", radau_car.library_sources(car, 2), ("radau_element.h", "step_control.h")),
     ]
 
 
@@ -178,7 +180,15 @@ def test_every_source_cross_compiles_to_a_windows_dll_with_mingw(sources, tmp_pa
     compiler = toolchain(mingw)
     assert (compiler.kind, compiler.target, compiler.suffix) == ("mingw", "windows", ".dll")
     objdump = shutil.which("x86_64-w64-mingw32-objdump")
-    entry_points = ["radau_map", "radau_map", "sine_runs", "measured_run", "car_radau"]
+    entry_points = [
+        "radau_map",
+        "radau_map",
+        "sine_runs",
+        "sine_runs",
+        "measured_run",
+        "car_radau",
+        "car_radau",
+    ]
     for library, entry in zip(build_all(compiler, sources, tmp_path), entry_points, strict=True):
         assert library.suffix == ".dll" and library.read_bytes()[:2] == b"MZ"  # a PE image
         if objdump is not None:  # the entry point is exported (FDIDENT_EXPORT)

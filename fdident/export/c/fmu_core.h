@@ -15,8 +15,8 @@
  * Model Exchange: the importer integrates ds/dt. Co-Simulation: core_step integrates over a
  * communication step H with Radau IIA elements (2 stages, order 3, L-stable), each solved to
  * convergence by fdident's element solver (radau_element.h) and its length chosen from the
- * embedded error estimate (weighted by 1 / (ATOL + RTOL |s|), accepted at <= 1), the scheme
- * of fdident's quarter car. The inputs over the step from t_k to t_k + H are the cubic Hermite
+ * embedded error estimate (weighted by 1 / (ATOL + RTOL |s|), accepted at <= 1) by
+ * fdident's step-size controller (step_control.h, shared with the quarter car). The inputs over the step from t_k to t_k + H are the cubic Hermite
  * interpolant of the displacement through the last two communication points, (x, v) at
  * t_k - L and at t_k (L the last step), at the same fraction tau / H of it, and the velocity is its derivative: the FMU runs
  * one communication step behind its inputs, and the velocity it integrates is smooth and
@@ -33,6 +33,7 @@
 
 #include "fdident_model.h"
 #include "radau_element.h"
+#include "step_control.h"
 
 #define MAX_NEWTON 50
 
@@ -149,8 +150,9 @@ static double core_error_norm(Core *c, const double *X, const double *s_in, doub
 static int core_step(Core *c, double H) {
   const double h_min = 1e-6 * H;
   double y[NX], X[NS], inc[NS], tau = 0.0;
-  double h = c->h > 0.0 ? fmin(c->h, H) : fmin(H, 1e-4), h_last = h, h_accepted = h;
-  double err_last = 0.0;
+  double h = c->h > 0.0 ? fmin(c->h, H) : fmin(H, 1e-4), h_last = h;
+  StepControl control;
+  step_control_init(&control, 3, h); /* the 2-stage element's order-2 estimate: O(h^3) */
   if (!(H > 0.0)) {
     snprintf(c->message, sizeof c->message, "communication step %g s is not positive", H);
     return -1;
@@ -175,7 +177,7 @@ static int core_step(Core *c, double H) {
     double err = r <= NEWTON_FRACTION ? core_error_norm(c, X, y, step) : INFINITY;
     if (!(err <= 1.0) && step > h_min) { /* too long (or not converged): shorten, retry */
       ++c->rejected;
-      h = step * (err < INFINITY ? fmax(0.2, 0.9 * pow(err, -1.0 / 3.0)) : 0.25);
+      h = step_rejected(&control, step, err);
       memset(inc, 0, sizeof inc);
       h_last = h;
       continue;
@@ -192,13 +194,7 @@ static int core_step(Core *c, double H) {
     memcpy(y, X + NX, sizeof y);
     tau = step == left ? H : tau + step;
     h_last = step;
-    double grow = err > 0 ? 0.9 * pow(err, -1.0 / 3.0) : 4.0;
-    if (err > 0 && err_last > 0)
-      grow = fmin(grow, grow * (step / h_accepted) * cbrt(err_last / err));
-    grow = fmin(4.0, fmax(0.2, grow));
-    h_accepted = step, err_last = fmax(err, 1e-2);
-    if (grow < 1.0 || grow > 1.2) h = step * grow;
-    h = fmax(h, h_min);
+    h = fmax(step_next(h, step, step_accepted(&control, step, err)), h_min);
   }
   memcpy(c->s, y, sizeof y);
   c->time += H;
