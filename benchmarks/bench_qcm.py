@@ -3,8 +3,8 @@
 Run: ``.venv/bin/python benchmarks/bench_qcm.py [--no-reference]``.
 
 Side by side in one process, on the same 18 cases: the compiled Radau IIA integrator
-(``solver.method: radau``, the default, 3 stages; serial and on 2 threads), its 2-stage
-elements (``solver.radau_stages: 2`` at 2.5e-5, the default before) and CVODES at the
+(``solver.method: radau``, the default, 2 stages; serial and on 2 threads), its 3-stage
+elements (``solver.radau_stages: 3``, order 5, at 5e-5) and CVODES at the
 configured 1e-6/1e-8 (``solver.method: cvodes``, the integrator before it). Each row gives
 its wall and CPU time; the load average is printed before and after (the machine may be
 shared). ``--ladder 1e-3,3e-4`` adds 3-stage rows at those ``radau_tolerance`` values: the
@@ -71,17 +71,19 @@ def main() -> None:
     quarter_car = load_quarter_car(CONFIGS / "qcm_tab2.yaml")
     settings = StudySettings(seeds=(0,), distance=300.0)
     cvodes = solver(quarter_car, method="cvodes")
-    tolerance = quarter_car.solver.radau_tolerance
-    two_stage = solver(quarter_car, radau_stages=2, radau_tolerance=2.5e-5)
+    default = quarter_car.solver
+    three_stage = solver(quarter_car, radau_stages=3, radau_tolerance=5e-5)
+    serial = f"radau {default.radau_stages} stages {default.radau_tolerance:g}, serial"
+    threads = f"radau {default.radau_stages} stages {default.radau_tolerance:g}, 2 threads"
     runs = {  # label: (config, workers)
-        f"radau 3 stages {tolerance:g}, serial": (quarter_car, 1),
-        f"radau 3 stages {tolerance:g}, 2 threads": (quarter_car, 2),
-        "radau 2 stages 2.5e-05, serial": (two_stage, 1),
+        serial: (quarter_car, 1),
+        threads: (quarter_car, 2),
+        "radau 3 stages 5e-05, serial": (three_stage, 1),
         "cvodes 1e-6/1e-8, serial": (cvodes, 1),
     }
     for value in filter(None, args.ladder.split(",")):
         runs[f"radau 3 stages {float(value):g}, serial"] = (
-            solver(quarter_car, radau_tolerance=float(value)),
+            solver(quarter_car, radau_stages=3, radau_tolerance=float(value)),
             1,
         )
     for config, _ in runs.values():  # compile (once per library), import
@@ -117,8 +119,6 @@ def main() -> None:
         else:
             cells += ["", "", ""]
         print("| " + " | ".join(cells) + " |")
-    serial, threads = (f"radau 3 stages {tolerance:g}, serial",
-                       f"radau 3 stages {tolerance:g}, 2 threads")  # fmt: skip
     same = results[serial].table.equals(results[threads].table)
     print(f"serial and 2-thread tables identical: {same}")
     columns = ["road", "speed [m/s]", "delta_body_acceleration_rms [%]",

@@ -65,7 +65,7 @@ def elevation_at(road, tau):
     return road[0] + tau * (road[1] + tau * (road[2] + tau * road[3]))
 
 
-def element_functions(car, stages: int = 3) -> list[ca.Function]:
+def element_functions(car, stages: int = 2) -> list[ca.Function]:
     """car_g, car_gj, car_err and car_out of one element of ``stages`` stages (``radau_car.c``)."""
     table = tableau(stages)
     n_x, n_car = car.n_states, len(car.CAR_PARAMETERS)
@@ -117,7 +117,7 @@ def element_functions(car, stages: int = 3) -> list[ca.Function]:
     ]
 
 
-def library_sources(car, stages: int = 3) -> dict[str, str]:
+def library_sources(car, stages: int = 2) -> dict[str, str]:
     """C files of the quarter car's library: the generated element and outputs, the driver."""
     n_x = car.n_states
     defines = (f"#define NX {n_x}\n#define NSTAGES {stages}\n#define NS {stages * n_x}\n"
@@ -145,7 +145,7 @@ class RadauCar:
         caller falls back to CVODES) or if the compiler fails.
     """
 
-    def __init__(self, car, progress=None, stages: int = 3):
+    def __init__(self, car, progress=None, stages: int = 2):
         self.n_x = car.n_states
         self.stages = stages
         self.n_parameters = len(car.CAR_PARAMETERS) + car.n_damper_parameters

@@ -131,7 +131,7 @@ def all_sources():
         ("sine_runs_3", SineMap.library_sources(model, 1, 3), SineMap.headers),
         ("sample_run", SampleMap.library_sources(model, 3), SampleMap.headers),
         ("radau_car", radau_car.library_sources(car), ("radau_element.h", "step_control.h")),
-        ("radau_car_2", radau_car.library_sources(car, 2), ("radau_element.h", "step_control.h")),
+        ("radau_car_3", radau_car.library_sources(car, 3), ("radau_element.h", "step_control.h")),
     ]
 
 
