@@ -17,8 +17,8 @@
  * stage times) and refreshing_newton, which keeps dG/dX while max|G| falls fast enough.
  * 3 stages (sine tests, the default): also
  *   radau_err (X, x_in, u, p, h) -> RADAU5's embedded error estimate (NX)
- * and elements of at most one output interval whose lengths the error estimate sets
- * (step_control.h), solved by solve_element with the last LU factors held.
+ * and error-controlled elements (step_control.h) solved by refreshing_newton (the
+ * transformed Newton of the quarter car was no faster here: 4 states).
  */
 
 #include "radau_element.h"
@@ -232,7 +232,7 @@ FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, 
   long long refined = 0;
 #if NSTAGES == 3
   long long counts[2] = {0, 0}; /* accepted, rejected elements */
-  /* EXPERIMENT */
+  wk.hold_lu = 0; /* refreshing_newton takes a new dG/dX per element */
 #else
   (void)rtol, (void)atol, (void)max_element;
 #endif

@@ -63,6 +63,29 @@ _U1 = 30.0 / (6.0 + 81.0 ** (1.0 / 3.0) - 9.0 ** (1.0 / 3.0))
 #: from the order-5 one, O(h⁴); the factor (I − γ₀hJ)⁻¹ keeps it bounded on stiff components.
 RADAU3_GAMMA0 = 1.0 / _U1
 RADAU3_ESTIMATE = (-(13.0 + 7.0 * _S6) / 3.0, (-13.0 + 7.0 * _S6) / 3.0, -1.0 / 3.0)
+
+
+def transformation(table: Tableau = RADAU3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(T, T⁻¹, Λ) with Λ = T⁻¹·A⁻¹·T block diagonal: for 3 stages its real eigenvalue and a
+    2 × 2 block of the complex pair (Hairer & Wanner IV.8), so that the simplified Newton
+    system I − hA⊗J of the stages splits into one real and one (real 2n × 2n) complex system."""
+    inverse = np.linalg.inv(table.matrix())
+    values, vectors = np.linalg.eig(inverse)
+    real = int(np.argmin(np.abs(values.imag)))
+    pair = int(np.argmax(values.imag))
+    t = np.column_stack([vectors[:, real].real, vectors[:, pair].real, vectors[:, pair].imag])
+    t_inverse = np.linalg.inv(t)
+    return t, t_inverse, t_inverse @ inverse @ t
+
+
+def transformation_defines(table: Tableau = RADAU3) -> str:
+    """T (``RADAU_T<i><j>``), T⁻¹ (``RADAU_TI<i><j>``) and Λ (``RADAU_L<i><j>``) as C #defines."""
+    names = ("RADAU_T", "RADAU_TI", "RADAU_L")
+    return "".join(f"#define {name}{i + 1}{j + 1} {float(m[i, j])!r}\n"
+                   for name, m in zip(names, transformation(table), strict=True)
+                   for i in range(3) for j in range(3))  # fmt: skip
+
+
 #: Radau IIA tableaux by their number of stages.
 TABLEAUX = {2: RADAU2, 3: RADAU3}
 
@@ -75,7 +98,8 @@ TOLERANCE = 1e-10
 def c_defines(tableau: Tableau = RADAU2) -> str:
     """#defines of the damper's element solver: its tolerance, stages and the tableau's nodes."""
     stages = "" if tableau is RADAU2 else f"#define NSTAGES {tableau.stages}\n"
-    return f"#define TOLERANCE {TOLERANCE!r}\n{stages}" + tableau.c_defines()
+    extra = transformation_defines(tableau) if tableau.stages == 3 else ""
+    return f"#define TOLERANCE {TOLERANCE!r}\n{stages}" + tableau.c_defines() + extra
 
 
 def tableau(stages: int) -> Tableau:

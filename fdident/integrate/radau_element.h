@@ -27,6 +27,9 @@
  *                       (recursively, MAX_DEPTH levels; a shifted start time if `time`);
  *   predict_stages      the first guess of an error-controlled integrator: the previous
  *                       element's collocation polynomial extrapolated;
+ *   transformed_newton  (3 stages) simplified Newton with I - h A (x) J, J = M^-1 dF/dx at
+ *                       x_in (el->jac), as one real and one complex NX system (RADAU5);
+ *                       transformed_solve falls back to solve_element where it fails;
  *   refreshing_newton   Newton steps that refresh dG/dX only when max|G| falls by less than
  *                       REFRESH per step (MAX_STEPS), then solve_element from the guess.
  *
@@ -100,6 +103,12 @@ typedef struct {
   double lu[NS * NS];
   int piv[NS];
   long long newton, simplified, jacobians, restarts; /* counts */
+#if NSTAGES == 3
+  casadi_function *jac; /* x_in -> M^-1 dF/dx (NX x NX) for transformed_newton, or NULL */
+  double E1[NX * NX];   /* LU of L11/h I - J of the element last tried, if e1_valid */
+  int p1[NX], e1_valid;
+  long long transformed, fallbacks; /* transformed Newton steps; elements it left */
+#endif
 } Element;
 
 /* An Element for g and gj, with work space for the largest of the n functions in works[]
@@ -294,6 +303,120 @@ static inline double solve_element(Element *el, double *X, const double *xin, do
   }
   return newton(el, X, xin, h);
 }
+
+#if NSTAGES == 3
+#define MAX_TRANSFORMED 7
+/* Dense LU with partial pivoting of the column-major n x n matrix A (in place); 0 if
+ * singular. */
+static inline int lu_factor_n(double *A, int *piv, int n) {
+  for (int k = 0; k < n; ++k) {
+    int r = k;
+    double big = fabs(A[k + n * k]);
+    for (int i = k + 1; i < n; ++i)
+      if (fabs(A[i + n * k]) > big) big = fabs(A[i + n * k]), r = i;
+    if (!(big > 0.0)) return 0;
+    piv[k] = r;
+    if (r != k)
+      for (int j = 0; j < n; ++j) {
+        double t = A[k + n * j];
+        A[k + n * j] = A[r + n * j];
+        A[r + n * j] = t;
+      }
+    for (int i = k + 1; i < n; ++i) A[i + n * k] /= A[k + n * k];
+    for (int j = k + 1; j < n; ++j) {
+      double a = A[k + n * j];
+      if (a != 0.0)
+        for (int i = k + 1; i < n; ++i) A[i + n * j] -= A[i + n * k] * a;
+    }
+  }
+  return 1;
+}
+
+static inline void lu_solve_n(const double *A, const int *piv, double *b, int n) {
+  for (int k = 0; k < n; ++k) {
+    double t = b[k];
+    b[k] = b[piv[k]];
+    b[piv[k]] = t;
+  }
+  for (int j = 0; j < n; ++j)
+    for (int i = j + 1; i < n; ++i) b[i] -= A[i + n * j] * b[j];
+  for (int j = n - 1; j >= 0; --j) {
+    b[j] /= A[j + n * j];
+    for (int i = 0; i < j; ++i) b[i] -= A[i + n * j] * b[j];
+  }
+}
+
+/* Simplified Newton on the stages with the Jacobian I - h A (x) J, J = el->jac at x_in (the
+ * model's M^-1 dF/dy there: dG/dX at X = x_in), in RADAU5's transformed form (Hairer & Wanner IV.8): with A^-1 = T L T^-1, L
+ * block diagonal, one real NX x NX system (L11/h I - J) and one complex one, solved as the
+ * real 2 NX x 2 NX system [L22/h I - J, L23/h I; L32/h I, L33/h I - J]. Each step must shrink
+ * the weighted residual KAPPA-fold. Returns the norm at X if converged (X the root), else
+ * INFINITY (X then undefined: the caller starts again from its guess). */
+static inline double transformed_newton(Element *el, double *X, const double *y, double h) {
+  double J[NX * NX], E2[4 * NX * NX], g[NS], previous = INFINITY, *E1 = el->E1;
+  int *p1 = el->p1, p2[2 * NX];
+  casadi_real *res[1];
+  res[0] = J;
+  element_call(el, el->jac, X, y, h, res);
+  ++el->jacobians;
+  for (int j = 0; j < NX; ++j)
+    for (int i = 0; i < NX; ++i) {
+      double d = i == j ? 1.0 / h : 0.0, a = J[i + NX * j];
+      E1[i + NX * j] = RADAU_L11 * d - a;
+      E2[i + 2 * NX * j] = RADAU_L22 * d - a;
+      E2[(i + NX) + 2 * NX * (j + NX)] = RADAU_L33 * d - a;
+      E2[i + 2 * NX * (j + NX)] = RADAU_L23 * d;
+      E2[(i + NX) + 2 * NX * j] = RADAU_L32 * d;
+    }
+  el->e1_valid = lu_factor_n(E1, p1, NX);
+  if (!el->e1_valid || !lu_factor_n(E2, p2, 2 * NX)) return INFINITY;
+  for (int it = 0; it <= MAX_TRANSFORMED; ++it) {
+    element_g(el, X, y, h, g);
+    double r = element_norm(el, g);
+    if (r <= el->tol) return r;
+    if (!(r < KAPPA * previous) || it == MAX_TRANSFORMED) return INFINITY;
+    previous = r;
+    double w1[NX], w23[2 * NX];
+    for (int i = 0; i < NX; ++i) {
+      double v1 = RADAU_TI11 * g[i] + RADAU_TI12 * g[NX + i] + RADAU_TI13 * g[2 * NX + i];
+      double v2 = RADAU_TI21 * g[i] + RADAU_TI22 * g[NX + i] + RADAU_TI23 * g[2 * NX + i];
+      double v3 = RADAU_TI31 * g[i] + RADAU_TI32 * g[NX + i] + RADAU_TI33 * g[2 * NX + i];
+      w1[i] = RADAU_L11 * v1 / h;
+      w23[i] = (RADAU_L22 * v2 + RADAU_L23 * v3) / h;
+      w23[NX + i] = (RADAU_L32 * v2 + RADAU_L33 * v3) / h;
+    }
+    lu_solve_n(E1, p1, w1, NX);
+    lu_solve_n(E2, p2, w23, 2 * NX);
+    for (int i = 0; i < NX; ++i) {
+      double a = w1[i], b = w23[i], c = w23[NX + i];
+      X[i] -= RADAU_T11 * a + RADAU_T12 * b + RADAU_T13 * c;
+      X[NX + i] -= RADAU_T21 * a + RADAU_T22 * b + RADAU_T23 * c;
+      X[2 * NX + i] -= RADAU_T31 * a + RADAU_T32 * b + RADAU_T33 * c;
+    }
+    ++el->transformed;
+  }
+  return INFINITY;
+}
+
+/* The element from x_in over h, stages in X (a guess on entry): transformed_newton, and if
+ * that does not converge solve_element from the same guess. Returns the norm at X. */
+static inline double transformed_solve(Element *el, double *X, const double *xin, double h) {
+  double guess[NS];
+  memcpy(guess, X, sizeof guess);
+  double r = transformed_newton(el, X, xin, h);
+  if (r <= el->tol) return r;
+  ++el->fallbacks;
+  memcpy(X, guess, sizeof guess);
+  return solve_element(el, X, xin, h, 0);
+}
+
+/* RADAU5's filter (I - gamma0 h J)^-1 of an estimate e = M^-1 (h F(x_in) + sum d_i dQ_i),
+ * with the element's real system E1 = L11/h I - J (L11 = 1/gamma0): e := E1^-1 e / h. */
+static inline void filter_estimate(const Element *el, double *e, double h) {
+  lu_solve_n(el->E1, el->p1, e, NX);
+  for (int i = 0; i < NX; ++i) e[i] /= h;
+}
+#endif
 
 /* Newton steps from the guess in X that refresh dG/dX only when the norm falls by less than
  * REFRESH per step. If MAX_STEPS do not converge, solve_element starts again from the guess:

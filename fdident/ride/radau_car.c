@@ -41,12 +41,34 @@ typedef struct {
   double rtol, atol;
 } Car;
 
+#if NSTAGES == 3
+casadi_function car_jac, car_raw;
+casadi_work car_jac_work, car_raw_work;
+#endif
+
+/* The element from y over h, stages in X (a guess on entry): with 3 stages the transformed
+ * simplified Newton first, else (or if it fails) the shared element solver. Returns the
+ * residual norm at X. */
+static double car_element(Car *wk, double *X, const double *y, double h) {
+#if NSTAGES == 3
+  return transformed_solve(&wk->el, X, y, h);
+#else
+  return solve_element(&wk->el, X, y, h, 0);
+#endif
+}
+
 /* Weighted error norm of the embedded estimate over the element just solved (<= 1: accept). */
 static double error_norm(Car *wk, const double *X, const double *yin, double h) {
   double e[NX];
   casadi_real *res[1];
   res[0] = e;
-  element_call(&wk->el, car_err, X, yin, h, res);
+#if NSTAGES == 3
+  if (wk->el.e1_valid) { /* err = E1^-1 M^-1 (h F(y_in) + sum d_i dQ_i) / h */
+    element_call(&wk->el, car_raw, X, yin, h, res);
+    filter_estimate(&wk->el, e, h);
+  } else
+#endif
+    element_call(&wk->el, car_err, X, yin, h, res);
   double worst = 0.0;
   for (int i = 0; i < NX; ++i) {
     double size = fmax(fabs(yin[i]), fabs(X[(NSTAGES - 1) * NX + i]));
@@ -70,15 +92,25 @@ FDIDENT_EXPORT int car_radau(int n_samples, double dt, double max_step, double r
               const double *y0, const double *road_coefficients, const double *road,
               const double *p, double *states, double *outputs, double *residual,
               long long *stats) {
+#if NSTAGES == 3
+  casadi_work *const works[6] = {car_g_work, car_gj_work, car_err_work, car_out_work,
+                                 car_jac_work, car_raw_work};
+  const int n_works = 6;
+#else
   casadi_work *const works[4] = {car_g_work, car_gj_work, car_err_work, car_out_work};
+  const int n_works = 4;
+#endif
   Car *wk = (Car *)calloc(1, sizeof(Car));
   if (!wk) return -1;
-  if (element_init(&wk->el, car_g, car_gj, works, 4, NEWTON_FRACTION, MAX_NEWTON) != 0) {
+  if (element_init(&wk->el, car_g, car_gj, works, n_works, NEWTON_FRACTION, MAX_NEWTON) != 0) {
     free(wk);
     return -1;
   }
   wk->el.arg[3] = p, wk->el.arg[5] = &wk->tau0;
   wk->el.time = &wk->tau0, wk->el.hold_lu = 1;
+#if NSTAGES == 3
+  wk->el.jac = car_jac;
+#endif
   wk->rtol = rtol, wk->atol = atol;
   const double h_min = 1e-6 * dt;
   double y[NX], X[NS], inc[NS], h = fmin(max_step, dt), h_last = h;
@@ -99,7 +131,7 @@ FDIDENT_EXPORT int car_radau(int n_samples, double dt, double max_step, double r
       wk->tau0 = tau;
       for (int i = 0; i < NX; ++i) wk->el.weight[i] = 1.0 / (atol + rtol * fabs(y[i]));
       predict_stages(X, y, inc, step, h_last);
-      double r = solve_element(&wk->el, X, y, step, 0);
+      double r = car_element(wk, X, y, step);
       double err = r <= NEWTON_FRACTION ? error_norm(wk, X, y, step) : INFINITY;
       if (!(err <= 1.0) && step > h_min) { /* too long (or not converged): shorten, retry */
         ++rejected;
@@ -129,6 +161,9 @@ FDIDENT_EXPORT int car_radau(int n_samples, double dt, double max_step, double r
   stats[0] += wk->el.newton, stats[1] += wk->el.simplified;
   stats[2] += wk->el.jacobians, stats[3] += wk->el.restarts;
   stats[4] += accepted, stats[5] += rejected, stats[6] += forced;
+#if NSTAGES == 3
+  stats[7] += wk->el.transformed, stats[8] += wk->el.fallbacks;
+#endif
   element_free(&wk->el);
   free(wk);
   return status;

@@ -40,7 +40,12 @@ import numpy as np
 from fdident.errors import SimulationError
 from fdident.integrate.build import shared_library
 from fdident.integrate.elements import generated_c
-from fdident.integrate.radau import RADAU3_ESTIMATE, RADAU3_GAMMA0, tableau
+from fdident.integrate.radau import (
+    RADAU3_ESTIMATE,
+    RADAU3_GAMMA0,
+    tableau,
+    transformation_defines,
+)
 
 #: Converged: largest stage residual, each state's in units of its error tolerance
 #: atol + rtol·|y_in| (passed to ``radau_car.c``).
@@ -57,6 +62,8 @@ _STATS = (
     "elements",
     "rejected_elements",
     "elements_above_tolerance",
+    "transformed_iterations",
+    "transformed_fallbacks",
 )
 
 
@@ -109,12 +116,22 @@ def element_functions(car, stages: int = 2) -> list[ca.Function]:
     args = [stages_, y_in, road, p, h, tau0]
     state, x0 = ca.SX.sym("y", n_x), ca.SX.sym("x0")
     outputs = car.output_function(state, x0, car_p, damper_p)
-    return [
+    functions = [
         ca.Function("car_g", args, [g]),
         ca.Function("car_gj", args, [g, ca.densify(ca.jacobian(g, stages_))]),
         ca.Function("car_err", args, [error]),
         ca.Function("car_out", [state, x0, p], [ca.densify(outputs)]),
     ]
+    if stages == 3:
+        # Ĵ = M⁻¹·∂F/∂y at y_in: the stage Jacobian ∂G/∂Y there is I − h·A⊗Ĵ, the matrix of
+        # the transformed simplified Newton (radau_car.c).
+        jac = ca.densify(ca.solve(scale, ca.jacobian(flux_in, y_in)))
+        functions.append(ca.Function("car_jac", args, [jac]))
+        # The estimate before its filter, M⁻¹·(h·F(y_in) + Σ d_i ΔQ_i): with the real system
+        # E₁ = λ/h·I − Ĵ of the transformed Newton (λ = 1/γ₀), err = E₁⁻¹·(this)/h, the same
+        # as car_err without evaluating ∂F/∂y again.
+        functions.append(ca.Function("car_raw", args, [ca.solve(scale, combination)]))
+    return functions
 
 
 def library_sources(car, stages: int = 2) -> dict[str, str]:
@@ -122,7 +139,8 @@ def library_sources(car, stages: int = 2) -> dict[str, str]:
     n_x = car.n_states
     defines = (f"#define NX {n_x}\n#define NSTAGES {stages}\n#define NS {stages * n_x}\n"
                f"#define NO {N_OUTPUTS}\n#define NEWTON_FRACTION {NEWTON_FRACTION!r}\n"
-               f"{tableau(stages).c_defines()}")  # fmt: skip
+               f"{tableau(stages).c_defines()}"
+               f"{transformation_defines() if stages == 3 else ''}")  # fmt: skip
     driver = files("fdident.ride").joinpath("radau_car.c").read_text()
     return {"radau_car_element.c": generated_c("radau_car", element_functions(car, stages)),
             "radau_car.c": defines + driver}  # fmt: skip

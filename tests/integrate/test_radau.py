@@ -12,6 +12,7 @@ from fdident.integrate.radau import (
     RADAU3_GAMMA0,
     TOLERANCE,
     c_defines,
+    transformation,
 )
 
 
@@ -50,3 +51,14 @@ def test_the_radau5_estimate_is_an_embedded_order_3_difference():
             assert combination == pytest.approx(0.0, abs=1e-14), k
         else:
             assert abs(combination) > 1e-3
+
+
+def test_the_transformation_splits_the_stage_system_into_a_real_and_a_complex_one():
+    t, t_inverse, block = transformation()
+    inverse = np.linalg.inv(RADAU3.matrix())
+    np.testing.assert_allclose(t @ t_inverse, np.eye(3), atol=1e-13)
+    np.testing.assert_allclose(t @ block @ t_inverse, inverse, rtol=1e-12, atol=1e-12)
+    assert np.max(np.abs(block[0, 1:])) < 1e-12 and np.max(np.abs(block[1:, 0])) < 1e-12
+    values = np.linalg.eigvals(block[1:, 1:])
+    assert block[0, 0] == pytest.approx(1.0 / RADAU3_GAMMA0, rel=1e-13)
+    assert np.all(np.abs(values.imag) > 1.0)  # the complex pair of A⁻¹

@@ -29,7 +29,12 @@ def fd_model():
     return DamperModel({"variant": "fd"})
 
 
-def test_radau_is_as_accurate_as_cvodes_at_its_default_tolerances(tab1, fd_model):
+@pytest.mark.parametrize(
+    "radau",
+    [SolverSettings(), SolverSettings(radau_stages=3, radau_tolerance=5e-5)],
+    ids=["2 stages, default", "3 stages, 5e-5"],
+)
+def test_radau_is_as_accurate_as_cvodes_at_its_default_tolerances(tab1, fd_model, radau):
     # E-F at 20 m/s: the wheel lifts off and the end stops engage (the hardest case).
     profile = synthesize_profile("E-F", 20.0, 3)
 
@@ -49,7 +54,7 @@ def test_radau_is_as_accurate_as_cvodes_at_its_default_tolerances(tab1, fd_model
             abs(np.sqrt(np.mean(result.tyre_force**2)) / tyre_rms - 1),
         )
 
-    radau, cvodes = errors(drive(SolverSettings())), errors(drive(SolverSettings(method="cvodes")))
+    radau, cvodes = errors(drive(radau)), errors(drive(SolverSettings(method="cvodes")))
     assert radau[0] < 2.0 and radau[1] < 1e-4 and radau[2] < 1e-6
     for ours, theirs in zip(radau, cvodes, strict=True):
         assert ours <= 1.2 * theirs

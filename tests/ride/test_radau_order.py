@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fdident.integrate.radau import transformation
 from fdident.parameters import ParameterSet
 from fdident.ride.config import QuarterCarConfig, SolverSettings
 from fdident.ride.quarter_car import LinearDamper, QuarterCar
@@ -102,6 +103,14 @@ def test_the_radau5_estimate_is_fourth_order_and_bounds_the_true_error(case):
     assert all(abs(r - 4) < 0.3 for r in ratios), ratios
     for estimate, true in zip(estimates, true_errors, strict=True):
         assert np.max(true) < np.max(estimate)
+    # What the C computes: the same estimate from the transformed Newton's real system
+    # E1 = λ/h·I − Ĵ (λ = 1/γ₀) and the unfiltered combination.
+    jac, raw = functions[4], functions[5]
+    h = DT / 4
+    X = solve(functions, y, road, p, h, 0.0, 3)
+    e1 = transformation()[2][0, 0] / h * np.eye(4) - np.asarray(jac(X, y, road, p, h, 0.0))
+    from_c = np.linalg.solve(e1, np.asarray(raw(X, y, road, p, h, 0.0)).ravel()) / h
+    np.testing.assert_allclose(np.abs(from_c), estimates[1], rtol=1e-9, atol=1e-16)
 
 
 def test_three_stages_need_fewer_elements_for_the_same_error(case):
@@ -117,6 +126,10 @@ def test_three_stages_need_fewer_elements_for_the_same_error(case):
         car = QuarterCar(LinearDamper(1500.0), QuarterCarConfig(solver=solver))
         result = car.simulate(t, road, rate, params)
         counts[stages] = car.stepper().stats["elements"]
+        if stages == 3:  # RADAU5's transformed Newton solved (nearly) every element
+            stats = car.stepper().stats
+            assert stats["transformed_iterations"] > 0
+            assert stats["transformed_fallbacks"] < 0.1 * counts[3]
         errors[stages] = np.max(np.abs(result.body_displacement - reference.body_displacement))
     assert errors[3] <= errors[2]
     assert counts[3] < 0.4 * counts[2]
