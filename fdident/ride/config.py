@@ -118,11 +118,12 @@ class SolverSettings:
         Longest Radau element [s].
     radau_stages
         Stages of the Radau IIA elements: 2 (default, order 3, an embedded order-2
-        estimate) or 3 (order 5, RADAU5's embedded estimate). Over the 18 cases of
-        ``benchmarks/bench_qcm.py`` the 3-stage elements at ``radau_tolerance`` 5e-5 or 7e-5
-        stay within CVODES 1e-6/1e-8's errors (largest metric error 1.0e-4 and 1.2e-4; 1e-4
-        gives 7.3e-4) at the 2-stage default's CPU time within 5–10 %: take less than half
-        as many elements, but each costs as much more (README, "Performance") [-].
+        estimate) or 3 (order 5, RADAU5's embedded estimate and transformed Newton). Over
+        the 18 cases of ``benchmarks/bench_qcm.py`` the 3-stage elements at
+        ``radau_tolerance`` 5e-5 or 7e-5 stay within CVODES 1e-6/1e-8's errors (largest
+        metric error 9.9e-5 and 1.3e-4; 1e-4 gives 7.2e-4) at the 2-stage default's CPU
+        time (11.5 s against 11.6 s in one run): less than half as many elements, each
+        costing as much more (README, "Performance") [-].
     """
 
     relative_tolerance: float = 1e-6

@@ -1,13 +1,17 @@
-"""The quarter car's compiled fixed-step integrator: Radau IIA solved to convergence.
+"""The quarter car's compiled integrator: Radau IIA solved to convergence, with error control.
 
-Each output interval [t_k, t_k+1] is split into Radau IIA elements (2 stages, c = (1/3, 1),
-order 3, L-stable: :data:`fdident.integrate.radau.RADAU2`, the scheme of the fit's sample
-map). The car's balances are taken in conservation form,
-d Q(y)/dt = F(y, t) (:meth:`fdident.ride.quarter_car.QuarterCar.balances`), and the stage
-states Y of an element of length h that starts at t_e solve
+Each output interval [t_k, t_k+1] is split into Radau IIA elements: 2 stages by default
+(c = (1/3, 1), order 3, L-stable: :data:`fdident.integrate.radau.RADAU2`, the scheme of the
+fit's sample map; an embedded order-2 estimate) or 3 (``SolverSettings.radau_stages``: order
+5, :data:`fdident.integrate.radau.RADAU3`, RADAU5's embedded estimate, solved first by
+RADAU5's transformed simplified Newton; docs/model.md, "Order 5"). Their lengths come from
+the shared step-size controller (``fdident/integrate/step_control.h``). The car's balances
+are taken in conservation form, d Q(y)/dt = F(y, t)
+(:meth:`fdident.ride.quarter_car.QuarterCar.balances`), and the stage states Y of an element
+of length h that starts at t_e solve
 
     G(Y; y_in) = M(y_in)⁻¹·(Q(Y_i) − Q(y_in) − h·Σ_j a_ij·F(Y_j, t_e + c_j h)) = 0,
-    y_out = Y₂,
+    y_out = Y_s,
 
 with M = ∂Q/∂y, so that G is in state units (m, m/s, MPa, cm³). The road enters at the
 stage times through the interval's cubic Hermite polynomial, as in the CVODES integrator.
