@@ -168,6 +168,8 @@ def test_default_simulator_is_compiled_and_cvodes_stays_available(fd, tight):
     assert not tight._compiled
     with pytest.raises(ConfigError, match="integrator"):
         SimulationSettings(integrator="lsoda").validate()
+    with pytest.raises(ConfigError, match="sine_stages"):
+        SimulationSettings(sine_stages=4).validate()
 
 
 @pytest.mark.parametrize(("frequency", "velocity"), [(12.0, 0.5), (1.0, 0.15), (15.0, 0.05)])

@@ -30,3 +30,20 @@ def test_imports_run_downward(module, never):
     loaded = loaded_after(module)
     assert module in loaded
     assert not {m for m in loaded for n in never if m == n or m.startswith(n + ".")}
+
+
+def test_the_step_size_controller_is_written_once():
+    """The quarter car, the sine tests and the FMU include integrate/step_control.h and hold
+    no controller of their own (its growth law, cbrt / pow(err, ...), appears only there)."""
+    from importlib.resources import files
+
+    drivers = {
+        "ride/radau_car.c": files("fdident.ride").joinpath("radau_car.c").read_text(),
+        "compiled.c": files("fdident").joinpath("compiled.c").read_text(),
+        "export/c/fmu_core.h": files("fdident.export").joinpath("c", "fmu_core.h").read_text(),
+    }
+    for name, text in drivers.items():
+        assert '#include "step_control.h"' in text, name
+        assert "cbrt(" not in text and "pow(err" not in text, name
+    shared = files("fdident.integrate").joinpath("step_control.h").read_text()
+    assert "cbrt(" in shared and "step_accepted" in shared

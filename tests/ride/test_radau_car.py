@@ -97,8 +97,9 @@ class NanDamper:
         return (-0.08, 0.08)
 
 
-def test_an_element_that_does_not_converge_stops_the_run_loudly(tab1):
-    car = QuarterCar(NanDamper())
+@pytest.mark.parametrize("stages", [2, 3])
+def test_an_element_that_does_not_converge_stops_the_run_loudly(tab1, stages):
+    car = QuarterCar(NanDamper(), QuarterCarConfig(solver=SolverSettings(radau_stages=stages)))
     time = np.arange(11) / 1000.0
     with pytest.raises(SimulationError, match=r"did not converge at t = 0 s"):
         car.simulate(time, np.zeros(11), np.zeros(11), tab1)
@@ -111,6 +112,8 @@ def test_solver_settings_reject_unknown_methods_and_bad_tolerances():
         SolverSettings(radau_tolerance=0.0).validate()
     with pytest.raises(ConfigError, match="max_step"):
         SolverSettings(max_step=-1e-3).validate()
+    with pytest.raises(ConfigError, match="radau_stages"):
+        SolverSettings(radau_stages=4).validate()
 
 
 def test_profile_by_fft_equals_the_direct_cosine_sum():
