@@ -10,8 +10,9 @@ Two simulations, each compiled once per model and cached
 - :class:`SineMap`, sine tests x(t) = a·sin(2πft) to periodic steady state, in normalised time
   τ = f·t, ``elements`` per output interval, with the analytic displacement and velocity at
   the stage times τ₀ + c_i·h (c = 1/3, 1); or, with ``stages=3``, order-5 elements whose
-  lengths RADAU5's embedded estimate sets (dense output between output points). As in the fit's map the balances are collocated in
-  conservation form; with a moving piston the stored volume also changes through x:
+  lengths RADAU5's embedded estimate sets (dense output between output points). As in the
+  fit's map the balances are collocated in conservation form; with a moving piston the stored
+  volume also changes through x:
 
       G_i = M⁻¹·(Q(X_i, x_i) − Q(x_in, x₀) − (h/f)·Σ_j a_ij·[b(X_j, x_j, v_j) + ∂Q/∂x·v_j]),
 

@@ -122,8 +122,8 @@ class SolverSettings:
         the 18 cases of ``benchmarks/bench_qcm.py`` the 3-stage elements at
         ``radau_tolerance`` 5e-5 or 7e-5 stay within CVODES 1e-6/1e-8's errors (largest
         metric error 9.9e-5 and 1.3e-4; 1e-4 gives 7.2e-4) at the 2-stage default's CPU
-        time (11.5 s against 11.6 s in one run): less than half as many elements, each
-        costing as much more (README, "Performance") [-].
+        time within ±10 % (11.5 s against 11.6 s, 12.0 s against 11.0 s in two runs): less
+        than half as many elements, each costing as much more (README, "Performance") [-].
     """
 
     relative_tolerance: float = 1e-6
