@@ -376,6 +376,12 @@ def line_candidates(time: np.ndarray, x: np.ndarray, frequency: float) -> list[f
 
 def remove_lines(time: np.ndarray, x: np.ndarray, force: np.ndarray, frequency: float):
     """``x`` with the lines that have no counterpart in ``force`` subtracted, and the lines."""
+    # The candidates first: most records show none, and then the force's standard error
+    # below (a fit of every force harmonic up to 0.48 x the rate: 963 columns for a 1 Hz
+    # record at 1 kHz, 90 % of the conditioning's time) is not needed.
+    candidates = line_candidates(time, x, frequency)
+    if not candidates:
+        return np.array(x, dtype=float), []
     n_harmonics = _harmonic_count(time, frequency)
     c1x, _ = _fit(time, x, [frequency])
     c1f, _ = _fit(time, force, [frequency])
@@ -391,7 +397,7 @@ def remove_lines(time: np.ndarray, x: np.ndarray, force: np.ndarray, frequency: 
     dof = max(1, force.size - design.shape[1])
     force_error = math.sqrt(float(np.sum(remainder**2)) / dof * 2.0 / force.size)
     lines, x = [], np.array(x, dtype=float)
-    for guess in line_candidates(time, x, frequency):
+    for guess in candidates:
         f = _refine_line(time, x, frequency, guess, n_harmonics)
         amplitude, line_x, _ = _line_fit(time, x, frequency, f, n_harmonics)
         force_amplitude = _line_fit(time, force, frequency, f, n_harmonics)[0]

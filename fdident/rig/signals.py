@@ -1,7 +1,8 @@
 """Signal helpers shared by validation and analysis: derivative, cycles, frequency, amplitude,
 peak velocity, decimation.
 
-Pure functions on numpy arrays (SI units).
+Pure functions on numpy arrays (SI units). ``scipy.signal`` (which imports ``scipy.stats``,
+0.5-1 s) is imported inside the two functions that filter, not with the module.
 """
 
 from __future__ import annotations
@@ -10,7 +11,6 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.signal import butter, sosfiltfilt
 
 #: Savitzky-Golay derivative: polynomial order and the window as a fraction of the period.
 DERIVATIVE_POLYORDER = 3
@@ -335,6 +335,8 @@ def decimate_run(run, factor: int):
     filter's 0.05 dB ripple would scale the force by 1 %). ``factor`` 1 returns ``run``."""
     if factor <= 1:
         return run
+    from scipy.signal import butter, sosfiltfilt
+
     sos = butter(8, 0.8 / factor, output="sos")
     channels = {
         name: sosfiltfilt(sos, np.asarray(getattr(run, name)), padtype="odd")[::factor]
