@@ -143,6 +143,7 @@ class ShootingProblem:
         # residual row of a run, and its Jacobian row, is multiplied by its run's weight in
         # evaluate, single_shooting and initial_guess, and divided out in model_forces.
         self.row_weights = np.ones(n_res)
+        self._last_values = None  # the last value-only evaluate: (w, inputs, weights), result
 
     def run_inputs(self, run, perturbation=None) -> np.ndarray:
         """The sample map's inputs of ``run`` driven by its conditioned displacement, plus
@@ -270,7 +271,25 @@ class ShootingProblem:
 
     def evaluate(self, w: np.ndarray, jacobian: bool = True):
         """Constraints g(w), the Jacobian nonzeros (CSC order; None without ``jacobian``) and
-        the largest stage residual left by the sample map [MPa, cm³]."""
+        the largest stage residual left by the sample map [MPa, cm³].
+
+        The last value-only evaluation is kept: after a solve the Newton check and
+        :meth:`model_forces` ask for the same point (one sample-map pass instead of two). It
+        is used again only for an equal ``w`` with the same inputs and weights."""
+        if not jacobian:
+            last = self._last_values
+            if (last is not None and last["inputs"] is self.inputs
+                    and np.array_equal(last["w"], w)
+                    and np.array_equal(last["weights"], self.row_weights)):  # fmt: skip
+                return last["g"].copy(), None, last["newton"]
+            g, _, newton = self._evaluate(w, False)
+            self._last_values = {"w": np.array(w, dtype=float), "inputs": self.inputs,
+                                 "weights": self.row_weights.copy(), "g": g.copy(),
+                                 "newton": newton}  # fmt: skip
+            return g, None, newton
+        return self._evaluate(w, True)
+
+    def _evaluate(self, w: np.ndarray, jacobian: bool):
         L = self.samples_per_interval
         n_x, n_f = self.model.n_states, self.n_free
         theta = w[self.index_theta]
