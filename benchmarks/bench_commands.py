@@ -1,28 +1,36 @@
 """Whole commands, before and after, in one run: ``fdident --help``, ``fdident heatmap`` and
 the work of ``fdident fit`` outside its solve, on the 74 Tab. 3 runs at 1 kHz.
 
-Run: ``.venv/bin/python benchmarks/bench_commands.py`` (about 5 minutes on a quiet machine;
-``--quick`` uses the 9-run example set for a dry run).
+Run: ``.venv/bin/python benchmarks/bench_commands.py`` (about 10 minutes on a quiet machine;
+``--quick`` uses the 9-run example set for a dry run, ``--no-fit`` leaves the fit out).
 
-- before: the tree of ``--before`` (default f156c85) exported with ``git archive`` into a
-  temporary folder and put first on ``PYTHONPATH``; after: this working tree. Both run in
-  fresh interpreters of this virtual environment, one after the other, with the same data
-  (and the same shared library cache: the C sources are the same).
+- trees: each commit of ``--before`` (default ``f156c85,fd98109``: before any of this work,
+  and before the last round) exported with ``git archive`` into a temporary folder and put
+  first on ``PYTHONPATH``; after: this working tree (or ``--after COMMIT``, exported the
+  same way, so that the tree can change while it runs). All run in fresh interpreters of this
+  virtual environment, one after the other, with the same data (and the same shared library
+  cache: the C sources are the same).
 - data: ``fdident synth`` of ``configs/tab3_plan.yaml`` with ``configs/paper_fig9_fit.yaml``
   (1 % force noise, seed 3; 74 runs within the stroke, 2 cycles at 1 kHz).
-- ``--help``: wall time of the whole process, best of ``--repeats``; before, the top-level
+- ``--help``: wall time of the whole process, best of ``--repeats``; f156c85's top-level
   help crashed (``TypeError: %i format``), so ``heatmap --help`` is timed too.
 - heatmap: ``fdident heatmap DATA --params configs/paper_fig9_fit.yaml`` (the README's
-  command on these data), wall time of the process, best of ``--repeats``.
+  command on these data), best of ``--repeats``.
 - fit: the README's example fit (``configs/example_fit_start.yaml``, g_PVR, p_PVR_crack,
   A_PVO, A_CO, A_FDmax, p_max free, ``configs/fit.yaml``). The solve is the shooting
-  problem's set-up and the trust-region solve (``ShootingProblem(...)`` and
-  ``_trust_region`` in :mod:`fdident.identify.solve`, timed by wrappers); the rest of the
-  process's wall time (start-up, reading, covariance, fitted traces, adequacy, report,
-  heatmap, writing) is the work outside the solve. Once each (a fit is long).
-- profile: each command once more under cProfile, cumulative seconds of its parts.
-- outputs: every file the heatmap and the fit write is compared before against after
-  (byte for byte; fitted.yaml's numbers and the CSV tables within 1e-9 relative).
+  problem's set-up (which conditions every record) and every trust-region solve
+  (``ShootingProblem(...)`` and ``_trust_region`` in :mod:`fdident.identify.solve`, timed by
+  wrappers), and the per-run noise weights (``weights.force_noise`` before the first solve,
+  ``weights.effective_noise`` between it and the second, which re-solves with the effective
+  weights: both belong to the solve; shown on a line of their own). The rest of the
+  process's wall time (start-up, reading, covariance, Newton check, fitted traces, adequacy,
+  report, heatmap, writing) is the work outside the solve. Once each (a fit is long).
+- wall and CPU time (user + system of the process and all its threads, from ``getrusage``
+  of the child) and the 1-minute load average when each run ended.
+- profile: each command once more under cProfile with a CPU-time clock, cumulative CPU
+  seconds of its parts (parts overlap: imports count inside the part that triggers them).
+- outputs: every file the heatmap and the fit write is compared, each before tree against
+  after (byte for byte; fitted.yaml's numbers and the CSV tables within 1e-9 relative).
 
 Times on a shared 2-core machine are inflated by other jobs: read the ratios, measured in
 one run, and the load average printed with them.
@@ -35,6 +43,7 @@ import hashlib
 import json
 import math
 import os
+import resource
 import subprocess
 import sys
 import tarfile
@@ -53,30 +62,34 @@ FREE = "g_PVR,p_PVR_crack,A_PVO,A_CO,A_FDmax,p_max"
 RUNNER = r"""
 import json, sys, time
 argv, profile_to = json.loads(sys.argv[1]), sys.argv[2]
-solve_seconds = [0.0]
+seconds = {"solve": 0.0, "weights": 0.0}
 if argv[0] == "fit":
     import fdident.identify.solve as solve
 
-    def timed(function):
+    def timed(function, part):
         def wrapper(*args, **kwargs):
             started = time.perf_counter()
             try:
                 return function(*args, **kwargs)
             finally:
-                solve_seconds[0] += time.perf_counter() - started
+                seconds[part] += time.perf_counter() - started
         return wrapper
 
-    solve.ShootingProblem = timed(solve.ShootingProblem)
-    solve._trust_region = timed(solve._trust_region)
+    solve.ShootingProblem = timed(solve.ShootingProblem, "solve")
+    solve._trust_region = timed(solve._trust_region, "solve")
+    weights = getattr(solve, "weights", None)  # per-run noise weights (not in every tree)
+    if weights is not None:
+        weights.force_noise = timed(weights.force_noise, "weights")
+        weights.effective_noise = timed(weights.effective_noise, "weights")
 from fdident.cli import main
 if profile_to:
     import cProfile
-    profiler = cProfile.Profile()
+    profiler = cProfile.Profile(time.process_time)  # CPU seconds: the machine is shared
     code = profiler.runcall(main, argv)
     profiler.dump_stats(profile_to)
 else:
     code = main(argv)
-print("BENCH " + json.dumps({"code": code, "solve": solve_seconds[0]}))
+print("BENCH " + json.dumps({"code": code, **seconds}))
 sys.exit(code)
 """
 
@@ -91,19 +104,24 @@ def export_tree(commit: str, into: Path) -> Path:
 
 
 def run(tree: Path, argv: list[str], profile_to: str = "", allow_fail=False) -> dict:
-    """One fresh interpreter running ``fdident argv`` from ``tree``: wall time, exit code,
-    the fit's solve seconds."""
+    """One fresh interpreter running ``fdident argv`` from ``tree``: wall and CPU time (user +
+    system of the process and its threads), exit code, the fit's solve and weights seconds."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
     done = subprocess.run([sys.executable, "-c", RUNNER, json.dumps(argv), profile_to],
                           capture_output=True, text=True, env=env, cwd=tree)  # fmt: skip
     wall = time.perf_counter() - started
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
     lines = [line for line in done.stdout.splitlines() if line.startswith("BENCH ")]
-    info = json.loads(lines[-1][6:]) if lines else {"code": done.returncode, "solve": 0.0}
+    info = json.loads(lines[-1][6:]) if lines else {}
     if done.returncode != 0 and not allow_fail:
         raise RuntimeError(f"{argv[0]} failed in {tree}:\n{done.stderr[-2000:]}")
     error = done.stderr.strip().splitlines()[-1] if done.returncode else ""
-    return {"wall": wall, "code": done.returncode, "solve": info["solve"], "error": error}
+    return {"wall": wall, "cpu": cpu, "code": done.returncode, "solve": info.get("solve", 0.0),
+            "weights": info.get("weights", 0.0), "error": error,
+            "load": os.getloadavg()[0]}  # fmt: skip
 
 
 def best(tree: Path, argv: list[str], repeats: int, allow_fail=False) -> dict:
@@ -119,21 +137,28 @@ PARTS = {
         ("imports (all)", "<frozen importlib._bootstrap>:1165(_find_and_load)"),
         ("heatmap report", "analysis/report.py:*(heatmap_report)"),
         ("  simulation of the runs", "commands/common.py:*(simulate_run)"),
+        ("    conditioning of the inputs", "rig/conditioning.py:*(condition_run)"),
         ("  noise floor", "analysis/report.py:*(floor_frame)"),
         ("  peaks and errors", "analysis/metrics.py:*(compare_run)"),
-        ("  plots", "analysis/plots.py:*(plot_*)"),
+        ("  plots (4 figures)", "analysis/plots.py:*(plot_*)"),
         ("reading the data", "rig/canonical.py:*(read_measurements)"),
     ],
     "fit": [
         ("imports (all)", "<frozen importlib._bootstrap>:1165(_find_and_load)"),
-        ("trust-region solve", "identify/solve.py:*(_trust_region)"),
+        ("problem set-up (conditioning, layout, NLP)", "identify/problem.py:*(__init__)"),
+        ("trust-region solves", "identify/solve.py:*(_trust_region)"),
+        ("per-run noise weights", "identify/weights.py:*(*_noise)"),
         ("covariance (analyse)", "identify/uncertainty.py:*(analyse)"),
         ("fitted traces and adequacy (from_solution)", "identify/result.py:*(from_solution)"),
         ("Newton check and fitted forces (evaluate)", "identify/problem.py:*(evaluate)"),
         ("output folder", "commands/fit.py:*(_write_fit_folder)"),
         ("  heatmap report", "analysis/report.py:*(heatmap_report)"),
+        (
+            "    simulation of the runs (conditioning included)",
+            "commands/common.py:*(simulate_run)",
+        ),
         ("    noise floor", "analysis/report.py:*(floor_frame)"),
-        ("    plots", "analysis/plots.py:*(plot_*)"),
+        ("    plots (4 figures)", "analysis/plots.py:*(plot_*)"),
         ("reading the data", "rig/canonical.py:*(read_measurements)"),
     ],
 }
@@ -207,14 +232,20 @@ def _close(x, y) -> bool:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--before", default="f156c85", help="commit of the 'before' tree")
+    parser.add_argument("--before", default="f156c85,fd98109",
+                        help="commits of the 'before' trees, comma-separated")  # fmt: skip
+    parser.add_argument("--after", default="",
+                        help="commit of the 'after' tree (default: this working tree)")  # fmt: skip
     parser.add_argument("--repeats", type=int, default=3, help="help and heatmap repeats")
     parser.add_argument("--quick", action="store_true", help="the 9-run example set")
     parser.add_argument("--no-fit", action="store_true", help="skip the fit")
+    parser.add_argument("--no-profile", action="store_true", help="skip the cProfile runs")
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "commands.md")
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="bench_commands."))
-    trees = {"before": export_tree(args.before, work / "before"), "after": ROOT}
+    befores = [c.strip() for c in args.before.split(",") if c.strip()]
+    trees = {c: export_tree(c, work / "trees" / c) for c in befores}
+    trees["after"] = export_tree(args.after, work / "trees" / "after") if args.after else ROOT
     if args.quick:
         data = ROOT / "measurements" / "example-fd-damper"
     else:
@@ -226,8 +257,6 @@ def main() -> None:
     load = os.getloadavg()
     print(f"{runs} runs; load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}", flush=True)
 
-    rows, profiles, notes = [], {}, []
-
     def heatmap(out):
         return ["heatmap", str(data), "--params", str(CONFIGS / "paper_fig9_fit.yaml"),
                 "--out", str(out)]  # fmt: skip
@@ -237,9 +266,9 @@ def main() -> None:
                 "--free", FREE, "--config", str(CONFIGS / "fit.yaml"), "--out", str(out),
                 "--quiet"]  # fmt: skip
 
-    results = {}
+    results, profiles = {}, {}
     for label, tree in trees.items():
-        out = work / label
+        out = work / "out" / label
         r = {
             "help": best(tree, ["--help"], args.repeats, allow_fail=True),
             "heatmap --help": best(tree, ["heatmap", "--help"], args.repeats),
@@ -248,70 +277,81 @@ def main() -> None:
         if not args.no_fit:
             r["fit"] = run(tree, fit(out / "fit"))
         results[label] = r
+        print(label, json.dumps(r), flush=True)
         for command, argv in (("heatmap", heatmap(out / "heatmap_profiled")),
                               ("fit", fit(out / "fit_profiled"))):  # fmt: skip
-            if command == "fit" and args.no_fit:
+            if args.no_profile or (command == "fit" and args.no_fit):
                 continue
             path = str(work / f"{label}_{command}.prof")
             run(tree, argv, profile_to=path)
             profiles[(label, command)] = profile_parts(path, command)
-        print(label, json.dumps(r), flush=True)
-    notes += [f"heatmap/{n}" for n in compare_outputs(work / "before" / "heatmap",
-                                                      work / "after" / "heatmap")]  # fmt: skip
-    if not args.no_fit:
-        notes += [
-            f"fit/{n}" for n in compare_outputs(work / "before" / "fit", work / "after" / "fit")
-        ]
+    notes = []
+    for label in befores:
+        for command in ("heatmap", *(() if args.no_fit else ("fit",))):
+            compared = compare_outputs(work / "out" / label / command,
+                                       work / "out" / "after" / command)  # fmt: skip
+            notes += [f"{label} vs after, {command}/{n}" for n in compared] or [
+                f"{label} vs after, {command}: every file byte-identical"]  # fmt: skip
 
-    def seconds(r):
-        return (
-            f"{r['wall']:.2f} s"
-            if r["code"] == 0
-            else f"crashes ({r['error'][:40]}) {r['wall']:.2f} s"
-        )
+    def cell(r, key="wall"):
+        text = f"{r[key]:.2f} s"
+        if key == "wall":
+            text += f" (CPU {r['cpu']:.2f} s, load {r['load']:.1f})"
+        return text if r["code"] == 0 else f"crashes ({r['error'][:40]}) after {text}"
 
-    b, a = results["before"], results["after"]
-    rows.append(("`fdident --help`", seconds(b["help"]), seconds(a["help"]),
-                 f"{b['help']['wall'] / a['help']['wall']:.1f}×", "≤ 0.3 s, works"))  # fmt: skip
-    hb, ha = b["heatmap --help"], a["heatmap --help"]
-    rows.append(("`fdident heatmap --help`", seconds(hb), seconds(ha),
-                 f"{hb['wall'] / ha['wall']:.1f}×", "–"))  # fmt: skip
-    rows.append((f"`fdident heatmap`, {runs} runs", seconds(b["heatmap"]), seconds(a["heatmap"]),
-                 f"{b['heatmap']['wall'] / a['heatmap']['wall']:.1f}×", "≤ 2 s"))  # fmt: skip
+    def outside(r):
+        return {**r, "wall": r["wall"] - r["solve"] - r["weights"]}
+
+    labels = list(trees)
+    header = "| command | " + " | ".join(labels) + " | ratio (first / after) | target |"
+    rows = []
+
+    def add(name, pick, target, key="wall"):
+        picked = [pick(results[label]) for label in labels]
+        ratio = picked[0][key] / picked[-1][key] if picked[-1][key] > 0 else math.nan
+        rows.append(f"| {name} | " + " | ".join(cell(r, key) for r in picked)
+                    + f" | {ratio:.1f}× | {target} |")  # fmt: skip
+
+    add("`fdident --help`", lambda r: r["help"], "≤ 0.3 s, works")
+    add("`fdident heatmap --help`", lambda r: r["heatmap --help"], "–")
+    add(f"`fdident heatmap`, {runs} runs", lambda r: r["heatmap"], "≤ 2 s")
     if not args.no_fit:
-        outside = {k: v["fit"]["wall"] - v["fit"]["solve"] for k, v in results.items()}
-        rows.append((f"`fdident fit`, {runs} runs, whole", seconds(b["fit"]), seconds(a["fit"]),
-                     f"{b['fit']['wall'] / a['fit']['wall']:.2f}×", "–"))  # fmt: skip
-        rows.append(("  of which the solve", f"{b['fit']['solve']:.2f} s",
-                     f"{a['fit']['solve']:.2f} s", "–", "–"))  # fmt: skip
-        rows.append(("  of which outside the solve", f"{outside['before']:.2f} s",
-                     f"{outside['after']:.2f} s", f"{outside['before'] / outside['after']:.1f}×",
-                     "≤ 2 s"))  # fmt: skip
+        add(f"`fdident fit`, {runs} runs, whole", lambda r: r["fit"], "–")
+        add("  of which the solve (set-up and trust-region solves)", lambda r: r["fit"], "–",
+            key="solve")  # fmt: skip
+        add("  of which the per-run noise weights (part of the solve)", lambda r: r["fit"],
+            "–", key="weights")  # fmt: skip
+        add("  of which outside the solve", lambda r: outside(r["fit"]), "≤ 2 s")
     end_load = os.getloadavg()
     lines = [
-        f"# Whole commands: before ({args.before}) and after, one run",
+        f"# Whole commands: {', '.join(befores)} and after, one run",
         "",
         f"{runs} runs at 1 kHz; load average at the start {load[0]:.1f} / {load[1]:.1f} / "
         f"{load[2]:.1f}, at the end {end_load[0]:.1f} / {end_load[1]:.1f} / {end_load[2]:.1f} "
         f"(1 / 5 / 15 min) on {os.cpu_count()} cores; best of {args.repeats} for help and "
-        "heatmap, one fit each.",
+        "heatmap (wall time), one fit each. CPU: user + system time of the process and its "
+        "threads; load: the 1-minute load average when the run ended.",
         "",
-        "| command | before | after | ratio | target |",
-        "|---|---|---|---|---|",
-        *[f"| {' | '.join(row)} |" for row in rows],
-        "",
-        "## Where the time goes (cProfile, cumulative seconds, one profiled run each)",
+        header,
+        "|---" * (len(labels) + 3) + "|",
+        *rows,
         "",
     ]
+    if profiles:
+        lines += ["## Where the time goes (cProfile, cumulative CPU seconds, one profiled "
+                  "run each; imports count inside the part that triggers them)", ""]  # fmt: skip
     for command in ("heatmap", "fit"):
-        if (("before", command)) not in profiles:
+        have = [label for label in labels if (label, command) in profiles]
+        if not have:
             continue
-        pb, pa = profiles[("before", command)], profiles[("after", command)]
-        lines += [f"### {command}", "", "| part | before | after |", "|---|---|---|"]
-        lines += [f"| {label} | {pb[label]:.2f} | {pa[label]:.2f} |" for label in pb]
+        lines += [f"### {command}", "", "| part | " + " | ".join(have) + " |",
+                  "|---" * (len(have) + 1) + "|"]  # fmt: skip
+        for part in profiles[(have[-1], command)]:
+            values = [profiles[(label, command)][part] for label in have]
+            lines.append(f"| {part} | " + " | ".join(f"{v:.2f}" for v in values) + " |")
         lines.append("")
     lines += ["## Outputs, before against after", ""]
-    lines += [f"- {n}" for n in notes] or ["- every file byte-identical"]
+    lines += [f"- {n}" for n in notes]
     text = "\n".join(lines) + "\n"
     print(text)
     if not args.quick:
