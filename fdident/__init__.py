@@ -9,15 +9,36 @@ Pipeline::
 HDF5 store import them inside the functions that need them).
 """
 
-from importlib.metadata import PackageNotFoundError, version
-
 from fdident.errors import FdidentError
-from fdident.parameters import PARAMETERS, ParameterSet, load_parameters, save_parameters
 
-try:
-    __version__ = version("fdident")
-except PackageNotFoundError:  # pragma: no cover - running from a source tree
-    __version__ = "0.0.0+unknown"
+#: Names imported on first use (PEP 562), so that ``import fdident`` (and ``fdident
+#: --help``, which imports it) does not pay for PyYAML and the parameter table, nor for the
+#: package metadata behind ``__version__``.
+_LAZY = {
+    "PARAMETERS": "fdident.parameters",
+    "ParameterSet": "fdident.parameters",
+    "load_parameters": "fdident.parameters",
+    "save_parameters": "fdident.parameters",
+}
+
+
+def __getattr__(name: str):
+    if name == "__version__":
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            value = version("fdident")
+        except PackageNotFoundError:  # pragma: no cover - running from a source tree
+            value = "0.0.0+unknown"
+    elif name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+    else:
+        raise AttributeError(f"module 'fdident' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     "PARAMETERS",

@@ -20,7 +20,6 @@ import signal
 import sys
 from collections.abc import Sequence
 
-from fdident import __version__
 from fdident.errors import FdidentError
 from fdident.outputs import Interrupted, interruptible
 
@@ -61,6 +60,16 @@ def _command_word(argv: Sequence[str]) -> str | None:
     return None
 
 
+class _Version(argparse.Action):
+    """``--version``: ``fdident X.Y.Z``, the package metadata read only when asked for."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from fdident import __version__
+
+        print(f"fdident {__version__}")  # on stdout, as argparse's version action
+        parser.exit()
+
+
 def build_parser(command: str | None = None, *, every: bool = False) -> argparse.ArgumentParser:
     """The ``fdident`` parser.
 
@@ -76,7 +85,8 @@ def build_parser(command: str | None = None, *, every: bool = False) -> argparse
         prog="fdident",
         description="Model, simulate and identify passive frequency-dependent (FD) dampers.",
     )
-    parser.add_argument("--version", action="version", version=f"fdident {__version__}")
+    parser.add_argument("--version", action=_Version, nargs=0,
+                        help="show the version and exit")  # fmt: skip
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name, _, text in COMMANDS:
         if every or name == command:

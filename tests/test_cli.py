@@ -57,14 +57,18 @@ def test_integrator_choices_are_the_simulators():
 
 
 HEAVY = ("casadi", "scipy", "matplotlib", "pandas", "h5py", "distributed")
+#: What the top-level help needs none of either: numpy, PyYAML and the package metadata
+#: (``import fdident`` loads the parameter table and ``__version__`` on first use).
+LIGHT = (*HEAVY, "numpy", "yaml", "importlib.metadata")
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["fit", "--help"], ["heatmap", "--help"]])
 def test_parsing_imports_no_numerics(argv):
+    modules = LIGHT if argv == ["--help"] else HEAVY
     code = (
         "import sys\nfrom fdident.cli import main\ntry:\n    main(sys.argv[1:])\n"
         "except SystemExit:\n    pass\n"
-        f"print('IMPORTED', __import__('json').dumps([m for m in {HEAVY!r} if m in sys.modules]))"
+        f"print('IMPORTED', __import__('json').dumps([m for m in {modules!r} if m in sys.modules]))"
     )
     done = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True,
                           timeout=120)  # fmt: skip
