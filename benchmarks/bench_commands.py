@@ -62,17 +62,18 @@ FREE = "g_PVR,p_PVR_crack,A_PVO,A_CO,A_FDmax,p_max"
 RUNNER = r"""
 import json, sys, time
 argv, profile_to = json.loads(sys.argv[1]), sys.argv[2]
-seconds = {"solve": 0.0, "weights": 0.0}
+seconds = {"solve": 0.0, "weights": 0.0, "solve_cpu": 0.0, "weights_cpu": 0.0}
 if argv[0] == "fit":
     import fdident.identify.solve as solve
 
     def timed(function, part):
         def wrapper(*args, **kwargs):
-            started = time.perf_counter()
+            started, cpu = time.perf_counter(), time.process_time()  # all threads
             try:
                 return function(*args, **kwargs)
             finally:
                 seconds[part] += time.perf_counter() - started
+                seconds[part + "_cpu"] += time.process_time() - cpu
         return wrapper
 
     solve.ShootingProblem = timed(solve.ShootingProblem, "solve")
@@ -119,8 +120,8 @@ def run(tree: Path, argv: list[str], profile_to: str = "", allow_fail=False) -> 
     if done.returncode != 0 and not allow_fail:
         raise RuntimeError(f"{argv[0]} failed in {tree}:\n{done.stderr[-2000:]}")
     error = done.stderr.strip().splitlines()[-1] if done.returncode else ""
-    return {"wall": wall, "cpu": cpu, "code": done.returncode, "solve": info.get("solve", 0.0),
-            "weights": info.get("weights", 0.0), "error": error,
+    parts = {k: info.get(k, 0.0) for k in ("solve", "weights", "solve_cpu", "weights_cpu")}
+    return {"wall": wall, "cpu": cpu, "code": done.returncode, **parts, "error": error,
             "load": os.getloadavg()[0]}  # fmt: skip
 
 
@@ -300,27 +301,32 @@ def main() -> None:
         return text if r["code"] == 0 else f"crashes ({r['error'][:40]}) after {text}"
 
     def outside(r):
-        return {**r, "wall": r["wall"] - r["solve"] - r["weights"]}
+        return {**r, "wall": r["wall"] - r["solve"] - r["weights"],
+                "cpu": r["cpu"] - r["solve_cpu"] - r["weights_cpu"]}  # fmt: skip
+
+    def part(r, name):
+        return {**r, "wall": r[name], "cpu": r[name + "_cpu"]}
 
     labels = list(trees)
-    header = "| command | " + " | ".join(labels) + " | ratio (first / after) | target |"
+    header = "| command | " + " | ".join(labels) + " | ratio, first / after | target |"
     rows = []
 
     def add(name, pick, target, key="wall"):
         picked = [pick(results[label]) for label in labels]
         ratio = picked[0][key] / picked[-1][key] if picked[-1][key] > 0 else math.nan
+        cpu = picked[0]["cpu"] / picked[-1]["cpu"] if picked[-1]["cpu"] > 0 else math.nan
         rows.append(f"| {name} | " + " | ".join(cell(r, key) for r in picked)
-                    + f" | {ratio:.1f}× | {target} |")  # fmt: skip
+                    + f" | {ratio:.1f}× (CPU {cpu:.1f}×) | {target} |")  # fmt: skip
 
     add("`fdident --help`", lambda r: r["help"], "≤ 0.3 s, works")
     add("`fdident heatmap --help`", lambda r: r["heatmap --help"], "–")
     add(f"`fdident heatmap`, {runs} runs", lambda r: r["heatmap"], "≤ 2 s")
     if not args.no_fit:
         add(f"`fdident fit`, {runs} runs, whole", lambda r: r["fit"], "–")
-        add("  of which the solve (set-up and trust-region solves)", lambda r: r["fit"], "–",
-            key="solve")  # fmt: skip
-        add("  of which the per-run noise weights (part of the solve)", lambda r: r["fit"],
-            "–", key="weights")  # fmt: skip
+        add("  of which the solve (set-up and trust-region solves)",
+            lambda r: part(r["fit"], "solve"), "–")  # fmt: skip
+        add("  of which the per-run noise weights (part of the solve)",
+            lambda r: part(r["fit"], "weights"), "–")  # fmt: skip
         add("  of which outside the solve", lambda r: outside(r["fit"]), "≤ 2 s")
     end_load = os.getloadavg()
     lines = [
