@@ -72,13 +72,12 @@ def test_the_quarter_car_falls_back_to_cvodes_and_says_so(no_compiler, tab1):
     assert car.stepper() is None
 
 
-def fit_example(data: Path, out: Path, env: dict) -> subprocess.CompletedProcess:
-    """The README's example fit of ``data`` in a fresh interpreter; prints its wall and CPU
-    time."""
+def fit_example(data: Path, out: Path, env: dict, config: Path) -> subprocess.CompletedProcess:
+    """The README's example fit of ``data`` with ``config`` in a fresh interpreter; prints
+    its wall and CPU time."""
     before, started = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
     command = ["fit", str(data), "--params", str(ROOT / "configs/example_fit_start.yaml"),
-               "--free", FREE, "--config", str(ROOT / "configs/fit.yaml"),
-               "--out", str(out)]  # fmt: skip
+               "--free", FREE, "--config", str(config), "--out", str(out)]  # fmt: skip
     code = f"import sys; from fdident.cli import main; sys.exit(main({command!r}))"
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                           timeout=3600)  # fmt: skip
@@ -93,15 +92,23 @@ def test_the_example_fit_runs_end_to_end_without_a_compiler(tmp_path):
     """The README's example fit (on the example set's 6 and 12 Hz runs) with every C compiler
     hidden ($CC names nothing, no cc, gcc or clang on the PATH, an empty library cache)
     reaches the compiled fit's optimum within 0.1 % per parameter, and says once that it
-    runs without a compiler."""
+    runs without a compiler.
+
+    With configs/fit.yaml but one solve (``noise_weights: false``): the per-run weights'
+    second solve runs the same sample map again from the first one's optimum, so it would
+    only repeat what is compared here, at 12-20x the compiled CPU time."""
     data = example_subset(tmp_path / "data")
-    compiled = fit_example(data, tmp_path / "compiled", dict(os.environ))  # cached library
+    config = tmp_path / "fit.yaml"
+    text = (ROOT / "configs/fit.yaml").read_text(encoding="utf-8")
+    assert "\nnoise_weights: true" in text
+    config.write_text(text.replace("\nnoise_weights: true", "\nnoise_weights: false"), "utf-8")
+    compiled = fit_example(data, tmp_path / "compiled", dict(os.environ), config)  # cached
     assert compiled.returncode == 0, compiled.stderr
     empty = tmp_path / "bin"
     empty.mkdir()
     hidden = {**os.environ, "CC": str(tmp_path / "no-such-compiler"), "PATH": str(empty),
               "FDIDENT_CACHE": str(tmp_path / "cache")}  # fmt: skip
-    fallback = fit_example(data, tmp_path / "fallback", hidden)
+    fallback = fit_example(data, tmp_path / "fallback", hidden, config)
     assert fallback.returncode == 0, fallback.stderr
     said = (fallback.stdout + fallback.stderr).count("runs through CasADi")
     assert said == 1, fallback.stdout + fallback.stderr
