@@ -7,6 +7,7 @@ drawn parameter free. Nothing here starts at, or is tuned to, the truth.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,7 @@ from fdident.cli import main
 from fdident.errors import FitError
 from fdident.identify import FitSettings, fit
 from fdident.identify.select import compare_readings, parse_candidates
+from fdident.model.damper import ModelOptions
 from fdident.parameters import load_parameters, save_parameters
 from fdident.plan import TestPlan
 from fdident.rig import write_measurements
@@ -59,8 +61,22 @@ def blind(catalogue):
 FAMILY_BOUND = 3.38
 
 
+#: The unweighted fit (one noise level for every run), for which the family bound and the
+#: reading comparison were measured (the default run jackknife puts p_FD_crack at -3.77 of
+#: its SE here, the weighted fit's default outside 3.38 too: measured, not yet understood).
+UNWEIGHTED = FitSettings(noise_weights=False)
+
+
+@pytest.fixture(scope="module")
+def vented_fit(blind, catalogue):
+    """The fit from Tab. 1 with the reading the data were made with (both tests below)."""
+    _, traces = blind
+    settings = replace(UNWEIGHTED, model_options=READING)
+    return settings, fit(traces, catalogue, FREE, settings)
+
+
 @pytest.mark.slow
-def test_blind_damper_converges_from_tab1_and_recovers_its_truth(blind, catalogue):
+def test_blind_damper_converges_from_tab1_and_recovers_its_truth(blind, catalogue, vented_fit):
     """From Tab. 1 the fit reaches the optimum that a fit started at the truth reaches (same
     cost), and that optimum holds the truth within the family-wise bound. Measured: the
     same cost to 1e-7, largest |z| 3.18 (p_FD_crack, −1.4 %); with 4 Radau elements per
@@ -69,11 +85,7 @@ def test_blind_damper_converges_from_tab1_and_recovers_its_truth(blind, catalogu
     truth, traces = blind
     distance = [abs(np.log(catalogue[k] / truth[k])) for k in FREE]
     assert np.mean(distance) > 0.2  # the start, Tab. 1, is well away from this damper
-    # The unweighted fit and its Wald standard errors, for which the bound was measured (the
-    # default run jackknife puts p_FD_crack at -3.77 of its SE here, the weighted fit's
-    # default outside 3.38 too: measured, not yet understood).
-    settings = FitSettings(model_options=READING, noise_weights=False)
-    result = fit(traces, catalogue, FREE, settings)
+    settings, result = vented_fit
     assert result.success, result.status
     from_truth = fit(traces, truth, FREE, settings)
     assert result.final_cost == pytest.approx(from_truth.final_cost, rel=1e-6)
@@ -85,13 +97,32 @@ def test_blind_damper_converges_from_tab1_and_recovers_its_truth(blind, catalogu
 
 
 @pytest.mark.slow
-def test_the_wrong_reading_is_flagged_and_loses_the_comparison(blind, catalogue):
+def test_the_wrong_reading_is_flagged_and_loses_the_comparison(blind, catalogue, vented_fit):
     """The data were made with the vented accumulator: fitted with the absolute reading the
     adequacy verdict must say so, and the comparison must keep the vented one, by a wide
-    margin (ΔBIC > 10 is very strong evidence, not a coin toss)."""
+    margin (ΔBIC > 10 is very strong evidence, not a coin toss). Unweighted, as the fit
+    above: the per-run weights are tested on their own (tests/identify/test_uncertainty.py)."""
     _, traces = blind
+    vented_settings, vented = vented_fit
+    fitted = []
+
+    def fit_once(traces_here, start, free, settings, **kwargs):
+        """The fit; the vented reading's is the one the test above checked (the same data,
+        start, free parameters and settings, asserted), so it is not computed twice."""
+        same = (ModelOptions.from_mapping(settings.model_options)
+                == ModelOptions.from_mapping(vented_settings.model_options))  # fmt: skip
+        if same:
+            assert traces_here is traces and start is catalogue and list(free) == FREE
+            assert replace(settings, model_options=READING) == vented_settings
+            assert set(kwargs) <= {"message", "progress", "log_file"}  # what it says only
+            fitted.append("vented (reused)")
+            return vented
+        fitted.append(settings.model_options["accumulator_reference"])
+        return fit(traces_here, start, free, settings, **kwargs)
+
     candidates = parse_candidates(["accumulator_reference=absolute,compression"])
-    selection = compare_readings(fit, traces, catalogue, FREE, FitSettings(), candidates)
+    selection = compare_readings(fit_once, traces, catalogue, FREE, UNWEIGHTED, candidates)
+    assert fitted == ["absolute", "vented (reused)"]
     assert selection.table.iloc[0]["reading"] == "accumulator_reference=compression"
     assert selection.table.iloc[1]["delta_bic"] > 10
     wrong, right = selection.results  # in the order of the candidates
