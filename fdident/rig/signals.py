@@ -80,20 +80,24 @@ def zero_crossings(time: np.ndarray, signal: np.ndarray, hysteresis: float) -> n
     last sign change in between. Crossings alternate in direction; noise at rest
     gives none.
     """
-    crossings: list[float] = []
-    state = 0  # -1 low, +1 high, 0 not yet known
-    last_zero = float("nan")
-    for index in range(1, len(signal)):
-        previous, current = signal[index - 1], signal[index]
-        if (previous < 0) != (current < 0):
-            fraction = -previous / (current - previous)
-            last_zero = time[index - 1] + fraction * (time[index] - time[index - 1])
-        side = 1 if current > hysteresis else -1 if current < -hysteresis else 0
-        if side and side != state:
-            if state:
-                crossings.append(last_zero)
-            state = side
-    return np.array(crossings)
+    time = np.asarray(time, dtype=float)
+    signal = np.asarray(signal, dtype=float)
+    if signal.size < 2:
+        return np.array([])
+    previous, current = signal[:-1], signal[1:]
+    # Every sign change (sample index >= 1) and its interpolated time.
+    changes = np.flatnonzero((previous < 0) != (current < 0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fraction = -previous[changes] / (current[changes] - previous[changes])
+    zeros = time[changes] + fraction * (time[changes + 1] - time[changes])
+    # The trigger's state moves at each sample beyond the hysteresis on the other side from
+    # the last such sample; each move after the first is a crossing, timed by the last sign
+    # change up to that sample.
+    side = np.where(current > hysteresis, 1, np.where(current < -hysteresis, -1, 0))
+    beyond = np.flatnonzero(side)
+    moves = beyond[1:][side[beyond[1:]] != side[beyond[:-1]]]
+    last = np.searchsorted(changes, moves, side="right") - 1
+    return np.where(last >= 0, zeros[np.maximum(last, 0)] if zeros.size else np.nan, np.nan)
 
 
 @dataclass(frozen=True)
