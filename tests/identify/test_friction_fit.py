@@ -89,7 +89,10 @@ def test_bic_picks_friction_when_the_data_have_it_and_not_when_they_do_not(tab1,
     """Two dampers away from Tab. 1: one with seal friction in the data (compared through the
     CLI, which must record the reading and the friction parameters it freed), one without.
     The right reading must win by ΔBIC > 10 both times, and the fitted F_c must hold the
-    truth within 3 standard errors (the data's v_s is the fitted one here)."""
+    truth within 3 standard errors (the data's v_s is the fitted one here).
+
+    Unweighted (``noise_weights: false``): the per-run weights' second solve of each of the
+    four fits adds nothing to what is compared here (the weights have tests of their own)."""
     plan = TestPlan.grid([1.0, 4.0, 10.0], [0.05, 0.2, 0.4], name="friction 9")
     rubbing = perturbed(tab1, VALVES, seed=11).replace(F_c=25.0, c_v=80.0)
     traces, _ = synthesize(rubbing, plan, noise=0.01, force_offset=5.0, seed=11,
@@ -97,9 +100,11 @@ def test_bic_picks_friction_when_the_data_have_it_and_not_when_they_do_not(tab1,
     data, start, out = tmp_path / "data", tmp_path / "start.yaml", tmp_path / "out"
     write_measurements(traces, data, "# Synthetic (made by fdident synth)\n")
     save_parameters(tab1, start)
+    config = tmp_path / "fit.yaml"
+    config.write_text("noise_weights: false\n", encoding="utf-8")
     code = main(["fit", str(data), "--params", str(start), "--free", ",".join(VALVES),
                  "--compare-options", "friction=none,coulomb", "--out", str(out), "--quiet",
-                 "--no-heatmap"])  # fmt: skip
+                 "--no-heatmap", "--config", str(config)])  # fmt: skip
     assert code == 0
     fitted = yaml.safe_load((out / "fitted.yaml").read_text(encoding="utf-8"))
     assert fitted["fit"]["reading_selection"]["kept"] == "friction=coulomb"
@@ -114,7 +119,7 @@ def test_bic_picks_friction_when_the_data_have_it_and_not_when_they_do_not(tab1,
 
     smooth = perturbed(tab1, VALVES, seed=12)
     traces, _ = synthesize(smooth, plan, noise=0.01, force_offset=5.0, seed=12)
-    selection = compare_readings(fit, traces, tab1, VALVES, FitSettings(),
+    selection = compare_readings(fit, traces, tab1, VALVES, FitSettings(noise_weights=False),
                                  parse_candidates(["friction=none,coulomb"]))  # fmt: skip
     assert selection.table.iloc[0]["reading"] == "friction=none"
     assert selection.table.iloc[1]["delta_bic"] > 10
