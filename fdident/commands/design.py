@@ -173,12 +173,10 @@ def run(args) -> int:
     from fdident.rig import read_measurements
 
     params, free, settings, limits, criterion, noise, rate, compare = design_inputs(args)
-    existing = None
+    existing = existing_parameters = None
     if args.existing is not None:
         existing = read_measurements(args.existing, stroke=stroke_amplitude(params))
-        from fdident.rig.conditions import refuse_conditions
-
-        refuse_conditions(args.existing, existing.names, "the design over existing runs")
+        existing_parameters = existing_run_parameters(args.params, args.existing, existing, free)
     say = progress_printer(args.quiet)
     say(f"designing {args.runs} tests for {len(free)} free parameters ({', '.join(free)})")
 
@@ -189,7 +187,8 @@ def run(args) -> int:
     design = design_tests(params, free, args.runs, limits, criterion,
                           damper_stroke=stroke_amplitude(params), settings=settings,
                           sample_rate=rate, cycles=args.cycles, noise=noise, existing=existing,
-                          compare=compare, workers=args.workers, scheduler=args.scheduler,
+                          existing_parameters=existing_parameters, compare=compare,
+                          workers=args.workers, scheduler=args.scheduler,
                           progress=progress)  # fmt: skip
     with staged_output(args.out) as staging:
         write_design(design, staging, str(args.params))
@@ -197,3 +196,40 @@ def run(args) -> int:
     say(f"{criterion.kind}-criterion {value:.6g} with {len(design.chosen)} tests; plan.csv, "
         f"design_report.md, design.png in {args.out}")  # fmt: skip
     return 0
+
+
+def existing_run_parameters(params_path, folder, existing, free):
+    """Each existing run's parameter set when its folder has ``conditions.csv`` (else None).
+
+    A run's information is evaluated where it was measured: the shared values of
+    ``params_path`` with the run's group values (when the file has ``groups``, as a
+    ``fitted.yaml`` of ``fit --per-group``) and the run's own row of ``conditions.csv``
+    (e.g. its ``p_g0 [psi]``) on top (:func:`fdident.parameter_groups.run_parameters`).
+
+    Raises
+    ------
+    ConditionsError
+        A free parameter that the table sets per run, or that the parameter file holds per
+        group: the design treats its free parameters as shared by every run.
+    """
+    from fdident.errors import ConditionsError
+    from fdident.parameter_groups import group_values, run_parameters
+    from fdident.rig.conditions import find_conditions
+
+    conditions = find_conditions(folder, existing.names)
+    if conditions is None:
+        return None
+    conditions.check_fit(free, [])
+    if conditions.groups is not None:
+        for group, values in group_values(params_path).items():
+            shared_free = [name for name in free if name in values]
+            if shared_free:
+                raise ConditionsError(
+                    f"{', '.join(shared_free)} is fitted per group in {params_path} (group "
+                    f"{group}); the design estimates its free parameters once for every run: "
+                    "leave it out of --free",
+                    file=conditions.path,
+                    location="column 'group'",
+                )
+    _, per_run = run_parameters(params_path, existing, conditions)
+    return per_run

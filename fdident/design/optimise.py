@@ -82,6 +82,9 @@ class Design:
     scaling: ParameterScaling
     summaries: list[PlanSummary] = field(default_factory=list)
     sensitivity: np.ndarray | None = None  # tr(C_design M_j) per candidate (the plot's sizes)
+    #: Parameter key -> (lowest, highest) SI value over the existing runs where their own
+    #: conditions set it apart from the design point (empty: every run at the design point).
+    existing_conditions: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     def summary(self, label: str) -> PlanSummary:
         return next(s for s in self.summaries if s.label == label)
@@ -108,6 +111,7 @@ def design_tests(
     cycles: float | None = None,
     noise: NoiseModel | None = None,
     existing=None,
+    existing_parameters: dict[str, ParameterSet] | None = None,
     compare=None,
     workers: int = 1,
     scheduler=None,
@@ -139,6 +143,10 @@ def design_tests(
         Noise model of a new test (default: estimated from ``existing``, else 1 % + 1 N).
     existing
         :class:`fdident.rig.Traces` already measured: its information is added first.
+    existing_parameters
+        Run name -> the parameter set the existing run was measured with (its conditions,
+        ``conditions.csv``); default: every existing run at ``params``. The free parameters
+        must be the same in each (only fixed ones may differ).
     compare
         A :class:`fdident.plan.TestPlan` to predict for comparison (Tab. 3).
     workers, scheduler
@@ -166,8 +174,14 @@ def design_tests(
     tasks = [SineTask(c.frequency, c.amplitude, sampling.cycle_samples(c.frequency), **base_task)
              for c in candidates]  # fmt: skip
     existing_sampling = [_run_sampling(run, sampling) for run in existing_runs]
-    tasks += [SineTask(run.frequency, run.amplitude, s.cycle_samples(run.frequency), **base_task)
-              for run, s in zip(existing_runs, existing_sampling, strict=True)]  # fmt: skip
+    for run, s in zip(existing_runs, existing_sampling, strict=True):
+        own = dict(base_task)
+        if existing_parameters is not None:
+            run_params = existing_parameters[run.name]
+            _check_shared_free(run.name, run_params, params, free)
+            own["parameters"] = tuple(run_params.vector())
+        tasks.append(SineTask(run.frequency, run.amplitude, s.cycle_samples(run.frequency),
+                              **own))  # fmt: skip
     tasks += [SineTask(r.frequency, r.amplitude, sampling.cycle_samples(r.frequency), **base_task)
               for r in compare_runs]  # fmt: skip
     report = None if progress is None else (lambda done, total, index, result:
@@ -206,6 +220,9 @@ def design_tests(
                     existing_tests, [t for t in compare_tests if t.info is not None],
                     None if compare is None else compare.name, result,
                     ParameterScaling.build(list(free), params, settings.scaling))  # fmt: skip
+    if existing_parameters is not None:
+        design.existing_conditions = _differing(params, [existing_parameters[r.name]
+                                                         for r in existing_runs])  # fmt: skip
     _summarise(design, prior, held, n_runs)
     total = prior + held + sum(t.information for t in chosen)
     covariance = np.linalg.inv(total)
@@ -214,6 +231,27 @@ def design_tests(
         for t in cand_tests
     ])  # fmt: skip
     return design
+
+
+def _differing(params: ParameterSet, sets) -> dict[str, tuple[float, float]]:
+    out = {}
+    for name in params:
+        values = [float(p[name]) for p in sets]
+        if any(not math.isclose(v, float(params[name]), rel_tol=1e-12) for v in values):
+            out[name] = (min(values), max(values))
+    return out
+
+
+def _check_shared_free(run: str, run_params: ParameterSet, params: ParameterSet, free) -> None:
+    """The free parameters of an existing run's set must be the design point's."""
+    for name in free:
+        if not math.isclose(run_params[name], params[name], rel_tol=1e-12, abs_tol=0.0):
+            raise ConfigError(
+                f"existing run {run}: free parameter {name} is {run_params[name]:.6g} for this "
+                f"run but {params[name]:.6g} at the design point; a free parameter is shared "
+                "by every run",
+                location="--existing",
+            )
 
 
 def spread_evenly(n_total: int, k: int) -> list[int]:

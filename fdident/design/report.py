@@ -93,6 +93,19 @@ def _se_cell(summary, index: int, design) -> str:
     return f"{from_si(summary.se[index], spec.file_unit):.3g} {spec.file_unit}"
 
 
+def _existing_conditions_lines(design) -> list[str]:
+    """Where the existing runs' own conditions (``conditions.csv``) set them apart."""
+    if not design.existing_conditions:
+        return []
+    parts = []
+    for name, (low, high) in design.existing_conditions.items():
+        unit = SPECS[name].file_unit
+        parts.append(f"{name} {from_si(low, unit):.4g}–{from_si(high, unit):.4g} {unit}")
+    return ["- existing runs: each evaluated at its own conditions (conditions.csv and the "
+            "parameter file's groups): " + "; ".join(parts) + "; new tests at the design "
+            "point"]  # fmt: skip
+
+
 def report_text(design, params_source: str) -> str:
     """``design_report.md``: the plan, the predicted standard errors, the criterion."""
     c, lim, s, noise = design.criterion, design.limits, design.sampling, design.noise
@@ -122,6 +135,7 @@ def report_text(design, params_source: str) -> str:
         f"{noise.floor:.3g} N ({noise.source})",
         "- information: the fit's Radau sample-map sensitivities at the periodic cycle, "
         "scaled parameters, a force offset per test eliminated",
+        *_existing_conditions_lines(design),
         "",
         "## Designed plan (`plan.csv`)",
         "",
