@@ -37,6 +37,7 @@ import numpy as np
 
 from fdident.errors import PlanError, TraceError
 from fdident.rig.build import PlanEntry, assemble, raw_run
+from fdident.rig.conditions import CONDITIONS_FILE
 from fdident.rig.csvfile import (
     ColumnSpec,
     Table,
@@ -186,7 +187,9 @@ def read_measurements(folder: str | Path, *, stroke: float | None = None) -> Tra
             warnings.append(f"{path}: ignored columns {extra}")
         raws.append((raw, entry))
     unplanned = sorted(
-        p.name for p in folder.glob("*.csv") if p.name != PLAN_FILE and p.name not in entries
+        p.name
+        for p in folder.glob("*.csv")
+        if p.name not in (PLAN_FILE, CONDITIONS_FILE) and p.name not in entries
     )
     if unplanned:
         warnings.append(f"{folder}: CSV files not in the plan, ignored: {unplanned}")
