@@ -53,8 +53,11 @@ from pathlib import Path
 import numpy as np
 from bench_blind import DELTA_VELOCITY, FREE14, draw_family
 
-from fdident.analysis.metrics import high_frequency_ratio
+from fdident.analysis.metrics import high_frequency_ratio, through_lowpass
 from fdident.identify import FitSettings, fit
+from fdident.identify.adequacy import assess
+from fdident.identify.select import compare_readings, reading_free
+from fdident.model.damper import ModelOptions
 from fdident.parameters import load_parameters
 from fdident.plan import TestPlan
 from fdident.simulate import Simulator
@@ -71,7 +74,11 @@ RIG = RigArtefacts(
     friction_viscous=20.0,
 )  # fmt: skip
 SAMPLE_RATE = 300.0
-CONDITIONING = {"on": "auto", "off": 100.0}
+#: The three columns: the default fit (auto conditioning, friction chosen by BIC as
+#: ``--compare-options friction=none,coulomb``), the same with the former fixed 100 Hz
+#: cutoff (the reading the default kept), and the default's friction=none candidate.
+COLUMNS = ("default", "conditioning off", "friction off")
+CANDIDATES = {"friction": ["none", "coulomb"]}
 
 
 def true_peaks(sim: Simulator, truth, runs) -> np.ndarray:
@@ -84,7 +91,8 @@ def true_peaks(sim: Simulator, truth, runs) -> np.ndarray:
     return out
 
 
-def model_peaks(sim: Simulator, params, runs) -> np.ndarray:
+def model_peaks(params, runs, options) -> np.ndarray:
+    sim = Simulator(options)
     out = np.full((len(runs), 2), np.nan)
     for j, r in enumerate(runs):
         try:
@@ -95,44 +103,110 @@ def model_peaks(sim: Simulator, params, runs) -> np.ndarray:
     return out
 
 
-def hf_ratio(result, traces, clean) -> tuple[float, float, float]:
-    """Mean and max over runs of the high-frequency ratio fitted / measured force, and the
-    mean of the same ratio for the noise-free generating force (before the force channel's
-    filter): what a perfect model would show."""
-    ratios, truth = [], []
+def hf_ratios(result, traces, clean) -> dict:
+    """High-frequency ratios over runs (content above 8 f of fitted over measured force).
+
+    ``hf``: the fitted force as it comes; ``hf_filtered``: the fitted force through the
+    force channel's declared low-pass (RIG.force_lowpass, 2nd order, zero phase), i.e. what
+    the channel would have recorded of the model damper's force. ``*_truth``: the same two
+    for the noise-free generating force (friction in, before the channel's filter): a
+    perfect model."""
+    out = {"hf": [], "hf_filtered": [], "hf_truth": [], "hf_truth_filtered": []}
     for run in traces:
         frame = result.fitted_traces[run.name]
         t = frame["time [s]"].to_numpy()
         frequency = run.frequency * (1 + RIG.frequency_error)  # what the motion did
         fitted = frame["fitted_force [N]"].to_numpy()
         measured = frame["measured_force [N]"].to_numpy()
-        ratios.append(high_frequency_ratio(t, fitted, measured, frequency))
         t_clean, _, f_clean = clean[run.name]
-        truth.append(high_frequency_ratio(t, np.interp(t, t_clean, f_clean), measured, frequency))
-    return float(np.mean(ratios)), float(np.max(ratios)), float(np.mean(truth))
+        truth = np.interp(t, t_clean, f_clean)
+        for key, force in (("hf", fitted), ("hf_truth", truth)):
+            seen = through_lowpass(t, force, frequency, RIG.force_lowpass)
+            out[key].append(high_frequency_ratio(t, force, measured, frequency))
+            out[f"{key}_filtered"].append(high_frequency_ratio(t, seen, measured, frequency))
+    row = {key: float(np.mean(v)) for key, v in out.items()}
+    row["hf_max"] = float(np.max(out["hf"]))
+    row["hf_filtered_max"] = float(np.max(out["hf_filtered"]))
+    return row
 
 
-def fit_one(d, traces, clean, start, key) -> dict:
-    settings = FitSettings(input_cutoff=CONDITIONING[key],
-                           model_options={"accumulator_reference": d["reading"]})  # fmt: skip
-    row = {"damper": d["index"], "conditioning": key, "runs": len(traces)}
-    t0 = time.perf_counter()
-    try:
-        result = fit(traces, start=start, free=FREE14, settings=settings)
-    except Exception as exc:  # noqa: BLE001 (a failed fit is a result of the benchmark)
-        row.update(success=False, status=f"error: {type(exc).__name__}: {exc}"[:160],
-                   wall=time.perf_counter() - t0)  # fmt: skip
-        return row
-    row["wall"] = time.perf_counter() - t0
-    fitted = model_peaks(d["sim"], result.parameters, d["delta_runs"])
+def filtered_adequacy(result, traces):
+    """The adequacy's verdict with the fitted force through the force channel's declared
+    filter (``through_lowpass``), over the whole periods at the end of each run."""
+    frames = {}
+    for run in traces:
+        frame = result.fitted_traces[run.name].copy()
+        frequency = run.frequency * (1 + RIG.frequency_error)
+        seen = through_lowpass(
+            frame["time [s]"].to_numpy(),
+            frame["fitted_force [N]"].to_numpy(),
+            frequency,
+            RIG.force_lowpass,
+        )
+        frame["fitted_force [N]"] = seen
+        frames[run.name] = frame[np.isfinite(seen)].reset_index(drop=True)
+    return assess(traces, frames)
+
+
+def score(d, traces, clean, result, column, reading, wall) -> dict:
+    row = {"damper": d["index"], "column": column, "runs": len(traces), "reading": reading,
+           "wall": wall, "success": bool(result.success), "status": str(result.status),
+           "iterations": int(result.iterations)}  # fmt: skip
+    options = {"accumulator_reference": d["reading"], "friction": reading}
+    fitted = model_peaks(result.parameters, d["delta_runs"], options)
     delta = np.abs(d["true_peaks"] - fitted) / np.abs(d["true_peaks"]) * 100
-    hf_mean, hf_max, hf_truth = hf_ratio(result, traces, clean)
-    row.update(success=bool(result.success), status=str(result.status),
-               iterations=int(result.iterations), reb=float(np.nanmean(delta[:, 0])),
-               comp=float(np.nanmean(delta[:, 1])), hf=hf_mean, hf_max=hf_max, hf_truth=hf_truth,
+    row.update(reb=float(np.nanmean(delta[:, 0])), comp=float(np.nanmean(delta[:, 1])),
                noise_ratio=float(result.adequacy.ratio),
                adequate=bool(result.adequacy.adequate))  # fmt: skip
+    row.update(hf_ratios(result, traces, clean))
+    seen = filtered_adequacy(result, traces)
+    row.update(noise_ratio_filtered=float(seen.ratio), adequate_filtered=bool(seen.adequate))
+    if reading == "coulomb":
+        row["F_c"] = float(result.parameters["F_c"])
+        row["c_v"] = float(result.parameters["c_v"])
     return row
+
+
+def failed(d, traces, column, exc, wall) -> dict:
+    return {"damper": d["index"], "column": column, "runs": len(traces), "success": False,
+            "status": f"error: {type(exc).__name__}: {exc}"[:160], "wall": wall}  # fmt: skip
+
+
+def fit_damper(d, traces, clean, start, columns) -> list[dict]:
+    """The default fit (friction chosen by BIC), its friction=none candidate, and the kept
+    reading refitted with the former fixed 100 Hz cutoff."""
+    base = {"accumulator_reference": d["reading"]}
+    settings = FitSettings(model_options=base)  # default: input_cutoff auto
+    rows = []
+    t0 = time.perf_counter()
+    try:
+        selection = compare_readings(fit, traces, start, FREE14, settings, CANDIDATES)
+    except Exception as exc:  # noqa: BLE001 (a failed fit is a result of the benchmark)
+        return [failed(d, traces, c, exc, time.perf_counter() - t0) for c in columns]
+    wall = time.perf_counter() - t0
+    kept = str(selection.table.iloc[0]["reading"]).split("=", 1)[1]
+    none_index = CANDIDATES["friction"].index("none")  # results in the candidates' order
+    if "default" in columns:
+        row = score(d, traces, clean, selection.best, "default", kept, wall)
+        row["delta_bic"] = float(selection.table.iloc[1]["delta_bic"])
+        row["candidates"] = "; ".join(
+            f"{r['reading']}: {'converged' if r['converged'] else 'not converged'}, BIC "
+            f"{r['bic']:.6g}" for _, r in selection.table.iterrows())  # fmt: skip
+        rows.append(row)
+    if "friction off" in columns:  # the candidate friction=none (the first of CANDIDATES)
+        rows.append(score(d, traces, clean, selection.results[none_index], "friction off",
+                          "none", wall / 2))  # fmt: skip
+    if "conditioning off" in columns:
+        options = ModelOptions.from_mapping({**base, "friction": kept})
+        off = FitSettings(input_cutoff=100.0, model_options=options.as_dict())
+        t0 = time.perf_counter()
+        try:
+            result = fit(traces, start, reading_free(FREE14, options), off)
+            rows.append(score(d, traces, clean, result, "conditioning off", kept,
+                              time.perf_counter() - t0))  # fmt: skip
+        except Exception as exc:  # noqa: BLE001
+            rows.append(failed(d, traces, "conditioning off", exc, time.perf_counter() - t0))
+    return rows
 
 
 def fmt(value, spec=".2f") -> str:
@@ -140,22 +214,25 @@ def fmt(value, spec=".2f") -> str:
 
 
 def summary(rows, key) -> str:
-    done = [r for r in rows if r["conditioning"] == key]
+    done = [r for r in rows if r["column"] == key]
     ok = [r for r in done if r["success"]]
     if not done:
-        return f"conditioning {key}: no fits"
+        return f"{key}: no fits"
 
     def mean(name):
         values = [r[name] for r in ok if name in r]
         return float(np.mean(values)) if values else math.nan
 
-    return (f"conditioning {key}: converged {len(ok)}/{len(done)}; mean rebound δ "
-            f"{fmt(mean('reb'))} %, compression δ {fmt(mean('comp'))} %; high-frequency ratio "
-            f"{fmt(mean('hf'))} (max {fmt(max((r['hf_max'] for r in ok), default=math.nan))}; "
-            f"the noise-free truth's {fmt(mean('hf_truth'))}); "
-            f"residual / noise {fmt(mean('noise_ratio'))}; adequate "
-            f"{sum(r['adequate'] for r in ok)}/{len(ok)}; wall median "
-            f"{fmt(float(np.median([r['wall'] for r in done])), '.0f')} s")  # fmt: skip
+    kept = sum(r.get("reading") == "coulomb" for r in ok)
+    return (f"**{key}**: converged {len(ok)}/{len(done)} (friction=coulomb in {kept}); mean "
+            f"rebound δ {fmt(mean('reb'))} %, compression δ {fmt(mean('comp'))} %; "
+            f"high-frequency ratio through the force channel's filter {fmt(mean('hf_filtered'))}"
+            f" (the truth's {fmt(mean('hf_truth_filtered'))}), unfiltered {fmt(mean('hf'))} "
+            f"(the truth's {fmt(mean('hf_truth'))}); residual / noise through the filter "
+            f"{fmt(mean('noise_ratio_filtered'))}, as fitted {fmt(mean('noise_ratio'))}; "
+            f"adequate through the filter {sum(r['adequate_filtered'] for r in ok)}/{len(ok)}, "
+            f"as fitted {sum(r['adequate'] for r in ok)}/{len(ok)}; "
+            f"wall median {fmt(float(np.median([r['wall'] for r in done])), '.0f')} s")  # fmt: skip
 
 
 def write(rows, args, started) -> str:
@@ -164,28 +241,44 @@ def write(rows, args, started) -> str:
         "",
         f"Synthetic data (fdident.synth with every rig artefact on, not measured): {args.n} "
         f"dampers drawn with seed {args.seed} around Tab. 1, plan {len(PLAN.runs)} runs at "
-        f"{SAMPLE_RATE:g} Hz, FREE14 from Tab. 1, default settings. Artefacts: "
+        f"{SAMPLE_RATE:g} Hz, FREE14 from Tab. 1, default settings, seal friction chosen by "
+        "BIC (`--compare-options friction=none,coulomb`). Artefacts: "
         + ", ".join(f"{k} {v:g}" for k, v in RIG.active.items())
         + f". Date {dt.datetime.now():%Y-%m-%d %H:%M}; machine {platform.node() or '?'} "
         f"({os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}); wall so far "
         f"{time.perf_counter() - started:.0f} s.",
         "",
-        "| # | conditioning | runs | converged | iter | wall [s] | δ reb [%] | δ comp [%] | "
-        "HF ratio mean / max | HF ratio of the truth | residual / noise | adequacy |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "Columns: **default** = `input_cutoff: auto`, the reading of lowest BIC of friction=none"
+        " and friction=coulomb (wall: both fits); **conditioning off** = the kept reading with "
+        "the former fixed `input_cutoff: 100`; **friction off** = the default's friction=none "
+        "candidate (wall: half the comparison). HF ratio: content above 8 f of the fitted "
+        "force over that of the measured force, the fitted force through the force channel's "
+        f"declared filter ({RIG.force_lowpass:g} Hz, 2nd order, zero phase) and as it comes; "
+        "'truth': the same for the noise-free generating force.",
+        "",
+        "| # | column | reading | converged | iter | wall [s] | δ reb [%] | δ comp [%] | "
+        "HF filtered mean / max | HF filtered, truth | HF unfiltered | HF unfiltered, truth | "
+        "residual / noise filtered | residual / noise | F_c [N] | c_v [N s/m] | adequacy "
+        "filtered / as fitted |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        g = r.get
         lines.append(
-            f"| {r['damper']} | {r['conditioning']} | {r['runs']} | "
-            f"{'yes' if r['success'] else 'no: ' + r['status']} | {r.get('iterations', '–')} | "
-            f"{r['wall']:.0f} | {fmt(r.get('reb', math.nan))} | {fmt(r.get('comp', math.nan))} "
-            f"| {fmt(r.get('hf', math.nan))} / {fmt(r.get('hf_max', math.nan))} | "
-            f"{fmt(r.get('hf_truth', math.nan))} | {fmt(r.get('noise_ratio', math.nan))} | "
-            f"{'adequate' if r.get('adequate') else 'NOT adequate'} |"
+            f"| {r['damper']} | {r['column']} | {g('reading', '–')} | "
+            f"{'yes' if r['success'] else 'no: ' + r['status']} | {g('iterations', '–')} | "
+            f"{r['wall']:.0f} | {fmt(g('reb', math.nan))} | {fmt(g('comp', math.nan))} | "
+            f"{fmt(g('hf_filtered', math.nan))} / {fmt(g('hf_filtered_max', math.nan))} | "
+            f"{fmt(g('hf_truth_filtered', math.nan))} | {fmt(g('hf', math.nan))} | "
+            f"{fmt(g('hf_truth', math.nan))} | {fmt(g('noise_ratio_filtered', math.nan))} | "
+            f"{fmt(g('noise_ratio', math.nan))} | "
+            f"{fmt(g('F_c', math.nan), '.1f')} | {fmt(g('c_v', math.nan), '.1f')} | "
+            f"{'adequate' if g('adequate_filtered') else 'NOT adequate'} / "
+            f"{'adequate' if g('adequate') else 'NOT adequate'} |"
         )
     lines += ["", "## Side by side", ""]
-    lines += [f"- {summary(rows, key)}" for key in args.conditioning]
-    lines += ["", "Targets (conditioning on): >= 9/10 converge, mean rebound δ <= 2 %, "
+    lines += [f"- {summary(rows, key)}" for key in args.columns]
+    lines += ["", "Targets (default column): >= 9/10 converge, mean rebound δ <= 2 %, "
               "high-frequency ratio <= 1.2, residual / noise <= 1.2.", ""]  # fmt: skip
     text = "\n".join(lines)
     if args.write:
@@ -199,8 +292,8 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=10, help="dampers in the family")
     parser.add_argument("--seed", type=int, default=2026)
     parser.add_argument("--first", type=int, default=0, help="first damper index")
-    parser.add_argument("--conditioning", nargs="+", default=["on", "off"],
-                        choices=sorted(CONDITIONING))  # fmt: skip
+    parser.add_argument("--columns", nargs="+", default=list(COLUMNS), choices=COLUMNS,
+                        help="which fits (default all three)")  # fmt: skip
     parser.add_argument("--no-write", dest="write", action="store_false",
                         help="print only, leave benchmarks/results alone")  # fmt: skip
     args = parser.parse_args()
@@ -209,25 +302,29 @@ def main() -> None:
     family = draw_family(base, args.first + args.n, args.seed)[args.first :]
     rows = []
     for d in family:
-        d["sim"] = Simulator({"accumulator_reference": d["reading"]})
-        d["delta_runs"] = [r for r in PLAN.runs if r.peak_velocity >= DELTA_VELOCITY - 1e-12]
+        sim = Simulator({"accumulator_reference": d["reading"]})
         clean = {}
         traces, skipped = synthesize(d["truth"], PLAN, noise=0.01, displacement_noise=2e-6,
                                      force_offset=5.0, cycles=3, sample_rate=SAMPLE_RATE,
-                                     seed=1000 * args.seed + d["index"], simulator=d["sim"],
+                                     seed=1000 * args.seed + d["index"], simulator=sim,
                                      rig=RIG, clean=clean)  # fmt: skip
         within = {r.name for r in traces}
-        d["delta_runs"] = [r for r in d["delta_runs"] if r.name in within]
-        d["true_peaks"] = true_peaks(d["sim"], d["truth"], d["delta_runs"])
-        for key in args.conditioning:
-            row = fit_one(d, traces, clean, base, key)
+        d["delta_runs"] = [
+            r for r in PLAN.runs if r.peak_velocity >= DELTA_VELOCITY - 1e-12 and r.name in within
+        ]
+        d["true_peaks"] = true_peaks(sim, d["truth"], d["delta_runs"])
+        for row in fit_damper(d, traces, clean, base, args.columns):
             rows.append(row)
-            print(f"damper {d['index']} conditioning {key}: success {row['success']}, "
-                  f"{row['wall']:.0f} s, δ reb {fmt(row.get('reb', math.nan))} %, HF "
-                  f"{fmt(row.get('hf', math.nan))}, residual/noise "
-                  f"{fmt(row.get('noise_ratio', math.nan))} ({len(skipped)} runs skipped)",
+            print(f"damper {d['index']} {row['column']}: {row.get('reading', '?')}, success "
+                  f"{row['success']}, {row['wall']:.0f} s, δ reb {fmt(row.get('reb', math.nan))}"
+                  f" %, HF filtered {fmt(row.get('hf_filtered', math.nan))} (truth "
+                  f"{fmt(row.get('hf_truth_filtered', math.nan))}), unfiltered "
+                  f"{fmt(row.get('hf', math.nan))}, residual/noise filtered "
+                  f"{fmt(row.get('noise_ratio_filtered', math.nan))}, as fitted "
+                  f"{fmt(row.get('noise_ratio', math.nan))} ({len(skipped)} runs skipped)"
+                  f"{'; ' + row['candidates'] if 'candidates' in row else ''}",
                   flush=True)  # fmt: skip
-            write(rows, args, started)
+        write(rows, args, started)
     print(write(rows, args, started))
 
 

@@ -590,3 +590,32 @@ def high_frequency_ratio(
     content holds its noise): above 1, the model rings where the damper did not."""
     measured_rms = high_frequency_rms(time, measured, frequency, multiple)
     return high_frequency_rms(time, fitted, frequency, multiple) / max(measured_rms, 1e-300)
+
+
+def through_lowpass(time: np.ndarray, force: np.ndarray, frequency: float, cutoff: float,
+                    order: int = 2) -> np.ndarray:  # fmt: skip
+    """A force [N] as a force channel with a zero-phase Butterworth low-pass records it.
+
+    The channel's filter (order ``order``, cut-off ``cutoff`` [Hz], run forward and back:
+    gain 1 / (1 + (f / cutoff)^(2·order)), no phase) applied to the whole periods at the
+    end of the record (:func:`periodic_window`), on the uniform grid and periodic as
+    :func:`high_frequency_rms` takes them, and brought back to the samples' time stamps.
+    Samples before that window are NaN: compare a model's force with a filtered
+    measurement through this, e.g. ``high_frequency_ratio(t, through_lowpass(t, fitted, f,
+    fc), measured, f)``. ``cutoff`` 0: the force unchanged. On jittered time stamps the
+    linear interpolations to the grid and back lose a few % of content near the Nyquist
+    frequency (3.7 % of a 130 Hz tone at 300 Hz with 2 % jitter; exact on uniform stamps).
+    """
+    time, force = np.asarray(time, dtype=float), np.asarray(force, dtype=float)
+    if not cutoff:
+        return force.copy()
+    rows = periodic_window(time, frequency)
+    t, f = time[rows], force[rows]
+    grid = np.linspace(t[0], t[-1], t.size)
+    spectrum = np.fft.rfft(np.interp(grid, t, f))
+    freqs = np.fft.rfftfreq(t.size, (grid[-1] - grid[0]) / max(t.size - 1, 1))
+    gain = 1.0 / (1.0 + (freqs / cutoff) ** (2 * order))
+    filtered = np.fft.irfft(spectrum * gain, n=t.size)
+    out = np.full(force.shape, np.nan)
+    out[rows] = np.interp(t, grid, filtered)
+    return out

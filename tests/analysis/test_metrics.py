@@ -116,3 +116,28 @@ def test_peak_table_uses_last_cycle():
     assert isinstance(table, pd.DataFrame)
     assert table.loc[0, "rebound [N]"] == pytest.approx(1500 * 0.01 * 4 * np.pi, rel=1e-6)
     assert table.loc[0, "compression [N]"] > 0
+
+
+@pytest.mark.parametrize("jitter, tolerance", [(0.0, 1e-3), (0.02, 0.05)])
+def test_through_lowpass_applies_the_zero_phase_butterworth_gain(jitter, tolerance):
+    from fdident.analysis.metrics import high_frequency_ratio, through_lowpass
+
+    # 2 Hz test, 4 cycles at 300 Hz; a 130 Hz tone on a 2 Hz force. With jittered stamps the
+    # linear interpolations to and from the uniform grid lose a few % of a tone this close to
+    # the Nyquist frequency (3.7 % measured at 2 % jitter): the tolerance says so.
+    rng = np.random.default_rng(4)
+    step = 1 / 300
+    t = np.arange(0, 4.0, step) + rng.uniform(-jitter, jitter, 1200) * step
+    base = 100 * np.sin(2 * np.pi * 2 * t)
+    tone = 5 * np.sin(2 * np.pi * 130 * t)
+    seen = through_lowpass(t, base + tone, 2.0, 100.0, order=2)
+    gain = 1 / (1 + (130 / 100) ** 4)  # forward and back: |H|^2 of a 2nd-order Butterworth
+    window = np.isfinite(seen)
+    assert window.sum() >= 890  # the whole periods at the end (at least three)
+    ratio = high_frequency_ratio(t[window], seen[window], (base + tone)[window], 2.0)
+    assert ratio == pytest.approx(gain, rel=tolerance)
+    low = through_lowpass(t, base, 2.0, 100.0)  # the 2 Hz force untouched (gain 1 - 2e-11)
+    error = np.abs(low[window] - base[window])
+    # ... but where the jittered window does not close to the sample the ends ring a little
+    assert np.max(error[30:-30]) < 0.05 and np.max(error) < 1.0
+    assert np.array_equal(through_lowpass(t, base, 2.0, 0.0), base)  # no filter declared
