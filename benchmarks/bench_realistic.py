@@ -287,6 +287,34 @@ def write(rows, args, started) -> str:
     return text
 
 
+def truth_scores(traces, clean) -> dict:
+    """What a perfect model would score: the noise-free generating force against the measured
+    force, as it comes and through the force channel's declared filter (the high-frequency
+    ratio, and the RMS residual over the noise σ estimated from each record, each run's mean
+    removed, over the whole periods at the end; root mean square over the runs)."""
+    from fdident.analysis.noise import estimate_noise
+
+    out = {"hf": [], "hf_filtered": [], "residual": [], "residual_filtered": []}
+    for run in traces:
+        t, measured = run.time, run.force
+        frequency = run.frequency * (1 + RIG.frequency_error)
+        t_clean, _, f_clean = clean[run.name]
+        truth = np.interp(t, t_clean, f_clean)
+        seen = through_lowpass(t, truth, frequency, RIG.force_lowpass)
+        window = np.isfinite(seen)
+        sigma = estimate_noise(run, frequency).sigma
+        for key, force in (("", truth), ("_filtered", seen)):
+            out[f"hf{key}"].append(high_frequency_ratio(t, force, measured, frequency))
+            r = measured[window] - force[window]
+            out[f"residual{key}"].append(float(np.std(r)) / sigma)
+    return {
+        "hf": float(np.mean(out["hf"])),
+        "hf_filtered": float(np.mean(out["hf_filtered"])),
+        "residual": float(np.sqrt(np.mean(np.square(out["residual"])))),
+        "residual_filtered": float(np.sqrt(np.mean(np.square(out["residual_filtered"])))),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--n", type=int, default=10, help="dampers in the family")
@@ -294,6 +322,8 @@ def main() -> None:
     parser.add_argument("--first", type=int, default=0, help="first damper index")
     parser.add_argument("--columns", nargs="+", default=list(COLUMNS), choices=COLUMNS,
                         help="which fits (default all three)")  # fmt: skip
+    parser.add_argument("--truth", action="store_true",
+                        help="no fits: what the noise-free generating force scores")  # fmt: skip
     parser.add_argument("--no-write", dest="write", action="store_false",
                         help="print only, leave benchmarks/results alone")  # fmt: skip
     args = parser.parse_args()
@@ -313,6 +343,12 @@ def main() -> None:
             r for r in PLAN.runs if r.peak_velocity >= DELTA_VELOCITY - 1e-12 and r.name in within
         ]
         d["true_peaks"] = true_peaks(sim, d["truth"], d["delta_runs"])
+        if args.truth:
+            score_ = truth_scores(traces, clean)
+            print(f"damper {d['index']} truth: HF ratio {score_['hf']:.3f}, through the filter "
+                  f"{score_['hf_filtered']:.3f}; residual / noise {score_['residual']:.3f}, "
+                  f"through the filter {score_['residual_filtered']:.3f}", flush=True)  # fmt: skip
+            continue
         for row in fit_damper(d, traces, clean, base, args.columns):
             rows.append(row)
             print(f"damper {d['index']} {row['column']}: {row.get('reading', '?')}, success "
@@ -325,7 +361,8 @@ def main() -> None:
                   f"{'; ' + row['candidates'] if 'candidates' in row else ''}",
                   flush=True)  # fmt: skip
         write(rows, args, started)
-    print(write(rows, args, started))
+    if not args.truth:
+        print(write(rows, args, started))
 
 
 if __name__ == "__main__":
