@@ -20,24 +20,35 @@ software's filtered export; a causal filter's lag is not in any fitted model), a
 friction in the generating damper (F_c = 8 N, v_s = 0.01 m/s, c_v = 20 N s/m), which the
 fitted model does not hold.
 
-Fit: ``fit(traces, start=Tab. 1, free=FREE14, FitSettings(model_options={
-"accumulator_reference": reading}))``, i.e. default settings, twice per damper: with the
-default input conditioning (``input_cutoff: auto``) and with it off (``input_cutoff: 100``,
-the former fixed default).
+Fits, per damper (the three columns, :data:`COLUMNS`):
+
+- **default**: ``compare_readings(fit, traces, Tab. 1, FREE14, FitSettings(model_options={
+  "accumulator_reference": reading}), {"friction": ["none", "coulomb"]})``, i.e. ``fdident
+  fit --free FREE14 --compare-options friction=none,coulomb`` with default settings
+  (``input_cutoff: auto``): the reading of lowest BIC is kept (coulomb frees F_c and c_v
+  from their declared defaults, v_s stays at 5 mm/s where the generator has 10 mm/s);
+- **friction off**: the comparison's friction=none candidate (no extra fit);
+- **conditioning off**: the kept reading fitted again with ``input_cutoff: 100`` (the former
+  fixed default).
 
 Per fit: converged; mean rebound δ (Eq. 24) of the fitted model against the noise-free
 truth, both from ``Simulator.run_sine`` over the plan's runs with v >= 0.15 m/s, the truth's
 force with its friction F_c·tanh(v/v_s) + c_v·v added; the high-frequency ratio (content
 above 8× the test frequency of the fitted force over that of the measured force,
 ``fdident.analysis.metrics.high_frequency_ratio`` on each run's fitted traces, mean over
-runs; beside it the same ratio of the noise-free generating force, friction in, before the
-force channel's filter: what a perfect model would show, above 1 where the force channel's
-filter took content the damper made, e.g. above 8 × 15 Hz = 120 Hz); the adequacy's RMS
-residual / noise.
+runs) with the fitted force **through the force channel's declared filter**
+(``metrics.through_lowpass``, RIG.force_lowpass: what the channel would have recorded of
+the model's force) and as it comes; beside each the same ratio of the noise-free
+generating force (what a perfect model would show); the adequacy's RMS residual / noise as
+the fit reports it and with the fitted force through the filter (``adequacy.assess`` over
+the whole periods at the end of each run). ``--truth`` fits nothing and prints what the
+noise-free generating force scores (docs/model.md, "The force channel's filter").
 
-Targets (conditioning on): >= 9 of 10 converge, mean rebound δ <= 2 %, high-frequency ratio
-<= 1.2, residual / noise <= 1.2. Output printed and written to
-``benchmarks/results/realistic.md`` (rewritten after every fit).
+Targets (default column): >= 9 of 10 converge, mean rebound δ <= 2 %, high-frequency ratio
+<= 1.2, residual / noise <= 1.2; the two ratios are judged through the channel's filter,
+since a perfect model scores 1.29 and 1.42 without it. Output printed and written to
+``benchmarks/results/realistic.md`` (rewritten after every damper; ``--no-write`` prints
+only, e.g. for a second process over ``--first 5 --n 5``).
 """
 
 from __future__ import annotations
