@@ -231,8 +231,12 @@ def summary(rows, key) -> str:
         return f"{key}: no fits"
 
     def mean(name):
-        values = [r[name] for r in ok if name in r]
+        values = [r[name] for r in ok if name in r and math.isfinite(r[name])]
         return float(np.mean(values)) if values else math.nan
+
+    def adequate(name):
+        known = [r[name] for r in ok if r.get(name) is not None]
+        return f"{sum(known)}/{len(known)}"
 
     kept = sum(r.get("reading") == "coulomb" for r in ok)
     return (f"**{key}**: converged {len(ok)}/{len(done)} (friction=coulomb in {kept}); mean "
@@ -241,9 +245,13 @@ def summary(rows, key) -> str:
             f" (the truth's {fmt(mean('hf_truth_filtered'))}), unfiltered {fmt(mean('hf'))} "
             f"(the truth's {fmt(mean('hf_truth'))}); residual / noise through the filter "
             f"{fmt(mean('noise_ratio_filtered'))}, as fitted {fmt(mean('noise_ratio'))}; "
-            f"adequate through the filter {sum(r['adequate_filtered'] for r in ok)}/{len(ok)}, "
-            f"as fitted {sum(r['adequate'] for r in ok)}/{len(ok)}; "
+            f"adequate through the filter {adequate('adequate_filtered')}, "
+            f"as fitted {adequate('adequate')}; "
             f"wall median {fmt(float(np.median([r['wall'] for r in done])), '.0f')} s")  # fmt: skip
+
+
+def verdict(adequate) -> str:
+    return "–" if adequate is None else "adequate" if adequate else "NOT adequate"
 
 
 def write(rows, args, started) -> str:
@@ -284,8 +292,7 @@ def write(rows, args, started) -> str:
             f"{fmt(g('hf_truth', math.nan))} | {fmt(g('noise_ratio_filtered', math.nan))} | "
             f"{fmt(g('noise_ratio', math.nan))} | "
             f"{fmt(g('F_c', math.nan), '.1f')} | {fmt(g('c_v', math.nan), '.1f')} | "
-            f"{'adequate' if g('adequate_filtered') else 'NOT adequate'} / "
-            f"{'adequate' if g('adequate') else 'NOT adequate'} |"
+            f"{verdict(g('adequate_filtered'))} / {verdict(g('adequate'))} |"
         )
     lines += ["", "## Side by side", ""]
     lines += [f"- {summary(rows, key)}" for key in args.columns]
