@@ -69,7 +69,7 @@ def run(args) -> int:
     from fdident.parallel import parse_scheduler
     from fdident.parameters import load_parameters
     from fdident.rig import read_measurements
-    from fdident.rig.conditions import refuse_conditions
+    from fdident.rig.conditions import find_conditions
 
     # Every input is checked before anything is fitted or written.
     start = load_parameters(args.params)
@@ -85,14 +85,16 @@ def run(args) -> int:
         raise ConfigError(f"workers must be >= 1, got {args.workers}", location="--workers")
     scheduler = parse_scheduler(args.scheduler)
     traces = read_measurements(args.measurements, stroke=stroke_amplitude(start))
-    refuse_conditions(args.measurements, traces.names, "the profile likelihood")
+    conditions = find_conditions(args.measurements, traces.names)  # each run with its own row
+    if conditions is not None:
+        conditions.check_fit(free, [])
     say = progress_printer(args.quiet)
     for warning in traces.warnings:
         say(f"warning: {warning}")
 
     say(f"fitting {len(free)} parameters to {len(traces)} runs from {args.params} (the optimum "
         "the profiles start from)")  # fmt: skip
-    result = fit(traces, start, free, settings, message=say)
+    result = fit(traces, start, free, settings, message=say, conditions=conditions)
     check_interrupted()
     if not result.success:
         raise ConvergenceError(

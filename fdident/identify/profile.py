@@ -138,6 +138,7 @@ class SideTask:
     variance: float  # s², scaled residual units
     settings: ProfileSettings
     run_weights: tuple | None = None  # the fit's per-run residual weights (weighted fit)
+    conditions: object = None  # the runs' Conditions (conditions.csv) the fit was made with
 
 
 def walk(evaluate, direction: int, first_step: float, bound: float, reference: float,
@@ -250,7 +251,13 @@ def profile_side(task: SideTask) -> Side:
 
     settings = task.fit_settings
     runs, _ = at_model_rate(list(task.traces), settings.model_rate)
-    problem = ShootingProblem(runs, task.optimum, list(task.free), settings)
+    mapping = None
+    if task.conditions is not None:  # each run with its own row, as the fit had it
+        from fdident.identify.conditions import ParameterMapping
+
+        mapping = ParameterMapping.build([r.name for r in runs], task.optimum, list(task.free),
+                                         (), task.conditions)  # fmt: skip
+    problem = ShootingProblem(runs, task.optimum, list(task.free), settings, mapping=mapping)
     if task.run_weights is not None:  # the fit's cost, with its per-run weights
         problem.set_run_weights(task.run_weights)
     index = problem.free.index(task.name)
@@ -409,6 +416,10 @@ def profile_likelihood(
     from fdident.parallel import run_tasks
 
     settings = (settings or ProfileSettings()).validate()
+    if getattr(result, "per_group", None):
+        raise FitError("the profile likelihood does not take per-group parameters yet "
+                       f"({', '.join(result.per_group)}); profile shared ones")  # fmt: skip
+    conditions = getattr(result, "conditions", None)
     check_profiled(names, result.free)
     if not result.success:
         raise FitError(f"the fit did not converge ({result.status}): nothing to profile around")
@@ -433,7 +444,7 @@ def profile_likelihood(
         for direction, bound in ((-1, float(low[0])), (1, float(high[0]))):
             tasks.append(SideTask(traces, result.parameters, tuple(result.free), result.settings,
                                   name, direction, first, bound, result.final_cost, variance,
-                                  settings, weights))  # fmt: skip
+                                  settings, weights, conditions))  # fmt: skip
         meta.append((name, scaling.kinds[0], slope))
 
     def report(done, total, index, side):

@@ -254,22 +254,6 @@ def find_conditions(folder: str | Path, run_names) -> Conditions | None:
     return read_conditions(path, run_names) if path.is_file() else None
 
 
-def refuse_conditions(folder: str | Path, run_names, what: str) -> None:
-    """Refuse a folder with ``conditions.csv`` for ``what``, which treats every run alike.
-
-    Raises
-    ------
-    ConditionsError
-        Naming the file: the runs differ in conditions that ``what`` would ignore.
-    """
-    if find_conditions(folder, run_names) is not None:
-        raise ConditionsError(
-            f"{what} does not take per-run conditions or per-group parameters yet (it would "
-            "treat every run alike); use a folder without conditions.csv",
-            file=Path(folder) / CONDITIONS_FILE,
-        )
-
-
 def _parameter_column(path, name, unit, cells, runs, lines) -> dict[str, float]:
     spec = SPECS[name]
     column = f"column '{name} [{unit}]'"

@@ -254,18 +254,21 @@ def test_cli_fit_per_group_and_downstream_group_flag(folder, fd_truth, tmp_path)
     assert peaks["click_1"] != peaks["click_2"]  # the group's bleed area reached the model
 
 
-def test_profile_and_design_refuse_a_folder_with_conditions(folder, start, tmp_path, capsys):
-    """They treat every run alike: rather than ignore conditions.csv they refuse it."""
+def test_profile_and_design_refuse_a_free_parameter_the_conditions_set(folder, start, tmp_path,
+                                                                      capsys):  # fmt: skip
+    """Both take each run with its own row (tests/identify/test_profile_conditions.py,
+    tests/design/test_existing_conditions.py); a parameter the table sets per run cannot
+    also be free, and they say so before anything is fitted or written."""
     for argv in (
-        ["profile", str(folder), "--params", str(start), "--free", "g_PVR", "--profile",
+        ["profile", str(folder), "--params", str(start), "--free", "g_PVR,p_g0", "--profile",
          "g_PVR"],
-        ["design", "--params", str(start), "--free", "g_PVR", "--runs", "2", "--existing",
+        ["design", "--params", str(start), "--free", "g_PVR,p_g0", "--runs", "2", "--existing",
          str(folder)],
     ):  # fmt: skip
         out = tmp_path / argv[0]
         assert main([*argv, "--out", str(out), "--quiet"]) == 2
         assert not out.exists()
-        assert f"{folder / CONDITIONS_FILE}: " in capsys.readouterr().err
+        assert f"{folder / CONDITIONS_FILE}, column 'p_g0" in capsys.readouterr().err
 
 
 @pytest.mark.slow
