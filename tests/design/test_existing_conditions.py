@@ -46,7 +46,6 @@ def _design(params, existing, existing_parameters=None):
                         existing_parameters=existing_parameters)  # fmt: skip
 
 
-@pytest.mark.slow
 def test_existing_runs_are_evaluated_at_their_own_conditions(folder, tmp_path):
     params = load_parameters(TAB1)
     existing = read_measurements(folder)
@@ -65,7 +64,6 @@ def test_existing_runs_are_evaluated_at_their_own_conditions(folder, tmp_path):
     assert np.all(np.abs(ignored / honoured - 1) > 0.5)
 
 
-@pytest.mark.slow
 def test_the_command_reports_the_conditions_it_honoured(folder, tmp_path):
     out = tmp_path / "design"
     code = main(["design", "--params", str(TAB1), "--free", ",".join(FREE), "--existing",
