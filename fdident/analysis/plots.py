@@ -114,6 +114,8 @@ def plot_loops(
     title: str | None = None,
     size: tuple[float, float] = SIZE,
     dpi: int = DPI,
+    bands: Mapping[str, tuple[Any, Any]] | None = None,
+    band_note: str | None = None,
 ) -> Path:
     """Force-velocity and force-displacement loops, model (lines) vs measurement (dots).
 
@@ -131,6 +133,11 @@ def plot_loops(
         Figure title.
     size, dpi
         Figure size [in] and resolution [1/in].
+    bands
+        Optional label -> (low, high) model force [N] at each of the model series' samples:
+        a 95 % prediction band (:mod:`fdident.analysis.prediction`), drawn as a ribbon.
+    band_note
+        Which interval the band comes from, or why there is none (printed on the figure).
     """
     figure = new_figure(size, dpi)
     velocity_axes, displacement_axes = figure.subplots(1, 2)
@@ -143,6 +150,8 @@ def plot_loops(
                 (displacement_axes, 1e3 * np.asarray(series.displacement)),
             ):
                 axes.plot(x, series.force, color=colours[label], label=f"{label} {kind}", **style)
+                if kind == "model" and bands and label in bands:
+                    _ribbon(axes, x, *bands[label], colours[label])
     velocity_axes.set_xlabel("velocity v [m/s] (rebound +)")
     displacement_axes.set_xlabel("displacement x [mm] (rebound +)")
     for axes in (velocity_axes, displacement_axes):
@@ -150,9 +159,21 @@ def plot_loops(
         axes.grid(True, alpha=0.3)
         axes.axhline(0, color="grey", linewidth=0.5)
     velocity_axes.legend(fontsize=7, loc="best")
-    if title:
-        figure.suptitle(title)
+    if title or band_note:
+        figure.suptitle("\n".join(t for t in (title, band_note) if t), fontsize=10)
     return save_figure(figure, path)
+
+
+def _ribbon(axes, x, low, high, colour) -> None:
+    """A band between ``low`` and ``high`` along the path ``x`` (not monotone: a loop), as
+    one quadrilateral per pair of neighbouring samples."""
+    from matplotlib.collections import PolyCollection
+
+    x, low, high = (np.asarray(a, dtype=float) for a in (x, low, high))
+    quads = np.stack([np.column_stack([x[:-1], low[:-1]]), np.column_stack([x[1:], low[1:]]),
+                      np.column_stack([x[1:], high[1:]]),
+                      np.column_stack([x[:-1], high[:-1]])], axis=1)  # fmt: skip
+    axes.add_collection(PolyCollection(quads, facecolors=colour, edgecolors="none", alpha=0.3))
 
 
 def _colours(labels: list) -> dict:
@@ -175,6 +196,8 @@ def plot_falloff(
     size: tuple[float, float] = SIZE,
     dpi: int = DPI,
     decimals: int = 4,
+    band: pd.DataFrame | None = None,
+    band_note: str | None = None,
 ) -> Path:
     """Peak rebound and compression force vs frequency, one line per peak velocity (Fig. 14b).
 
@@ -192,6 +215,12 @@ def plot_falloff(
         Figure size [in] and resolution [1/in].
     decimals
         Peak velocities are rounded to this many decimals to group runs.
+    band
+        Optional 95 % prediction band of the model's peaks, row by row with ``model``:
+        ``rebound_low [N]``, ``rebound_high [N]``, ``compression_low [N]``,
+        ``compression_high [N]`` (:mod:`fdident.analysis.prediction`), shaded.
+    band_note
+        Which interval the band comes from, or why there is none (in the title).
     """
     figure = new_figure(size, dpi)
     rebound_axes, compression_axes = figure.subplots(1, 2, sharex=True)
@@ -229,6 +258,12 @@ def plot_falloff(
                     label=f"{velocity:g} m/s {kind}",
                     **style,
                 )
+                if kind == "model" and band is not None:
+                    name = column.split(" ")[0]
+                    rows = band.loc[group.index]
+                    axes.fill_between(group["frequency [Hz]"], rows[f"{name}_low [N]"],
+                                      rows[f"{name}_high [N]"], color=colours[velocity],
+                                      alpha=0.25, linewidth=0)  # fmt: skip
     rebound_axes.set_title("rebound (max force)")
     compression_axes.set_title("compression (|min force|)")
     for axes in (rebound_axes, compression_axes):
@@ -236,5 +271,5 @@ def plot_falloff(
         axes.set_ylabel("peak force [N]")
         axes.grid(True, alpha=0.3)
     rebound_axes.legend(fontsize=7, loc="best")
-    figure.suptitle(title)
+    figure.suptitle(title if not band_note else f"{title}\n{band_note}", fontsize=10)
     return save_figure(figure, path)

@@ -104,6 +104,8 @@ def heatmap_report(
     title: str | None = None,
     peaks: str = "robust",
     offsets: Mapping[str, float] | None = None,
+    bands: Any = None,
+    band_note: str | None = None,
 ) -> Report:
     """Simulate each run through its measured displacement, compare and write the report.
 
@@ -139,6 +141,12 @@ def heatmap_report(
         Force offset per run name [N] (F_recorded = F + offset), e.g. the
         offsets a fit estimated; removed from the measured force. Runs not
         named have none.
+    bands
+        Optional :class:`fdident.analysis.prediction.ReportBands` of these runs: the model's
+        peaks (errors.csv, falloff.png, report.md) and loops (loops.png) get their 95 %
+        prediction band.
+    band_note
+        Why there is no band (drawn on the plots instead), when ``bands`` is None.
     """
     from fdident.analysis.plots import plot_error_heatmap, plot_falloff, plot_loops
 
@@ -158,6 +166,12 @@ def heatmap_report(
         for run in traces
     ]
     errors = comparison_frame(comparisons)
+    note = band_note if bands is None else bands.description
+    band_frame = None
+    if bands is not None:
+        band_frame = bands.peaks.drop(columns="run").add_prefix("simulated_")
+        errors = pd.concat([errors, band_frame], axis=1)
+        band_frame = bands.peaks.drop(columns="run")
     floor = floor_frame(traces, peaks)
     rebound_table = error_table(errors, "delta_rebound [%]")
     compression_table = error_table(errors, "delta_compression [%]")
@@ -186,11 +200,17 @@ def heatmap_report(
         # The last whole cycle as the displacement shows it, not as the plan says.
         model_loops = {_label(traces[n]): loop_cycle(simulations[n], traces[n]) for n in loop_runs}
         measured_loops = {_label(traces[n]): loop_cycle(traces[n], traces[n]) for n in loop_runs}
-        plot_loops(staging / "loops.png", model_loops, measured_loops, title="Model vs measurement")
-        plot_falloff(staging / "falloff.png", peak_frame("simulated"), peak_frame("measured"))
+        loop_bands = None if bands is None else {
+            _label(traces[n]): bands.loops[n] for n in loop_runs if n in bands.loops
+        }  # fmt: skip
+        plot_loops(staging / "loops.png", model_loops, measured_loops, title="Model vs measurement",
+                   bands=loop_bands, band_note=note)  # fmt: skip
+        plot_falloff(staging / "falloff.png", peak_frame("simulated"), peak_frame("measured"),
+                     band=band_frame, band_note=note)  # fmt: skip
         summary = _summary(
             traces, params, errors, rebound_table, compression_table, title, floor, peaks, offsets
-        ) + _conditioning_section(getattr(simulate_run, "conditioning", None))
+        ) + _band_section(errors, bands, note) + _conditioning_section(
+            getattr(simulate_run, "conditioning", None))  # fmt: skip
         (staging / "report.md").write_text(summary, encoding="utf-8")
         out_dir.mkdir(parents=True, exist_ok=True)
         files = {}
@@ -219,6 +239,27 @@ def loop_cycle(series, run: Run) -> Cycle:
                  np.asarray(series.velocity, dtype=float)[rows],
                  np.asarray(series.force, dtype=float)[rows],
                  float(1.0 / (starts[-1] - starts[-2])))  # fmt: skip
+
+
+def _band_section(errors: pd.DataFrame, bands, note: str | None) -> str:
+    """The report's section on the model peaks' 95 % prediction band."""
+    if bands is None:
+        return "" if not note else f"## Prediction band\n\n{note}.\n\n"
+    lines = ["## Prediction band", "",
+             f"{bands.description} ({bands.evaluations} simulations of every run; "
+             "fdident.bands): the model's peaks the fit's parameter uncertainty allows, in N "
+             "and as ± % of the model peak. Shaded in falloff.png and loops.png.", "",
+             "| run | rebound [N] | 95 % band [N] | ± [%] | compression [N] | 95 % band [N] "
+             "| ± [%] |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for _, row in errors.iterrows():
+        cells = []
+        for kind in ("rebound", "compression"):
+            value = row[f"simulated_{kind} [N]"]
+            low, high = row[f"simulated_{kind}_low [N]"], row[f"simulated_{kind}_high [N]"]
+            cells.append(f"{value:.1f} | [{low:.1f}, {high:.1f}] | "
+                         f"{50 * (high - low) / max(abs(value), 1e-12):.2f}")  # fmt: skip
+        lines.append(f"| {row['run']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n\n"
 
 
 def _conditioning_section(conditioning) -> str:

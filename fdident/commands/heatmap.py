@@ -71,8 +71,48 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default="robust",
         help="how measured and simulated peaks are read for Eq. 24 (default robust)",
     )
+    parser.add_argument(
+        "--band", choices=("delta", "sampled", "replicates"), default=None,
+        help="also the 95 %% prediction band of the model's peaks and loops from the fit's "
+        "parameter covariance (fdident.bands: delta method, sampled parameter sets, or the "
+        "bootstrap replicates beside FITTED.yaml); 2n+1 simulations of every run for delta",
+    )  # fmt: skip
+    parser.add_argument(
+        "--band-method", default=None, metavar="METHOD",
+        help="interval method of the band (default: the one in the fit's ci95)",
+    )  # fmt: skip
     parser.set_defaults(run=run)
     return parser
+
+
+def prediction_bands(args, traces, params, simulator, cutoff, per_run: bool):
+    """The report's :class:`~fdident.analysis.prediction.ReportBands` and ``None``, or
+    ``None`` and why there is no band (``--band`` not given: neither)."""
+    if args.band is None:
+        return None, None
+    if per_run or args.group:
+        return None, "no prediction band: the band covers one parameter set, not groups"
+    from fdident.analysis.prediction import report_bands
+    from fdident.analysis.report import default_loop_runs
+    from fdident.bands import read_uncertainty
+    from fdident.rig.conditioning import condition_run
+
+    uncertainty, reason = read_uncertainty(args.params, args.band_method)
+    if uncertainty is None:
+        return None, reason
+    conditioned = {run.name: condition_run(run, cutoff) for run in traces}  # once, not per set
+
+    def simulate_with(parameters):
+        def simulate_run(run):
+            c = conditioned[run.name]
+            return simulator.run_measured(parameters, run.time, c.displacement,
+                                          frequency=c.frequency)  # fmt: skip
+
+        return simulate_run
+
+    loops = args.loops or default_loop_runs(traces)
+    return report_bands(traces, params, uncertainty, simulate_with, loops, peaks=args.peaks,
+                        propagation=args.band), None  # fmt: skip
 
 
 def fitted_offsets(path: Path, data_hash: str) -> tuple[dict[str, float], str | None]:
@@ -120,10 +160,14 @@ def run(args: argparse.Namespace) -> int:
     # each run with its own condition (and group) when the folder has conditions.csv
     run_params = params if conditions is None else per_run.__getitem__
     simulate_run = measured_run_simulator(simulator, run_params, cutoff)
+    bands, band_note = prediction_bands(args, traces, params, simulator, cutoff,
+                                        conditions is not None)  # fmt: skip
     report = heatmap_report(
         traces, params, args.out, simulate_run, loop_runs=args.loops, peaks=args.peaks,
-        offsets=offsets,
+        offsets=offsets, bands=bands, band_note=band_note,
     )  # fmt: skip
+    if band_note:
+        print(f"note: {band_note}")
     for warning in [*traces.warnings, *([note] if note else [])]:
         print(f"warning: {warning}")
     rebound = report.errors["delta_rebound [%]"].mean()

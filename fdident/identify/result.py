@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from fdident import __version__
+from fdident.bands import covariance_entry
 from fdident.errors import ConvergenceError
 from fdident.identify.adequacy import Adequacy, assess
 from fdident.identify.uncertainty import (
@@ -66,6 +67,8 @@ class FitResult:
     interval_std_error: dict[str, dict[str, float]] = field(default_factory=dict)
     interval_method: str = "wald"  # the one in ci95 and std_error
     noise: object = None  # fdident.identify.weights.RunNoise of a weighted fit
+    # method -> fitted.yaml's covariance entry (fdident.bands.covariance_entry), for bands
+    covariances: dict[str, dict] = field(default_factory=dict)
 
     @property
     def warnings(self) -> list[str]:
@@ -93,9 +96,12 @@ class FitResult:
         slope = problem.scaling.derivative(theta)
         methods = analysis.methods or {"wald": Covariance("wald", analysis.covariance_theta,
                                                           analysis.dof)}  # fmt: skip
-        intervals, errors = {}, {}
+        intervals, errors, covariances = {}, {}, {}
+        scaling = problem.scaling
         for method, cov in methods.items():
             errors[method], intervals[method] = _intervals(problem, values, slope, cov)
+            covariances[method] = covariance_entry(problem.free, scaling.kinds, scaling.scales,
+                                                   cov.covariance_theta, cov.dof)  # fmt: skip
         offsets = w[problem.index_offsets]
         names = [lay.name for lay in problem.layouts]
         model_force, measured = problem.model_forces(w)
@@ -137,6 +143,7 @@ class FitResult:
             intervals=intervals,
             interval_std_error=errors,
             interval_method=method,
+            covariances=covariances,
         )
 
     # Output ---------------------------------------------------------------------------------
@@ -162,6 +169,9 @@ class FitResult:
                     "ci95": self.interval_method,
                     "methods": {m: METHODS.get(m, m) for m in self.intervals},
                     "why": self.method_reason(),
+                    # for prediction bands (fdident.bands): ln p for log-scaled parameters,
+                    # p [SI] for the others
+                    "covariance": self.covariances,
                 },
                 "run_noise": None if self.noise is None else self.noise.as_dict(),
                 "force_scale_N": self.force_scale,
