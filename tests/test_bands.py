@@ -137,3 +137,27 @@ def test_heatmap_band_holds_the_model_peaks_and_names_its_method(fitted, tmp_pat
     assert main(["heatmap", str(data), "--params", str(CONFIGS / "paper_fig9_fit.yaml"),
                  "--out", str(tab1), "--band", "delta"]) == 0  # fmt: skip
     assert "no parameter covariance" in (tab1 / "report.md").read_text()
+
+
+@pytest.mark.slow
+def test_qcm_band_holds_the_truths_metrics_and_names_its_method(fitted, tmp_path):
+    """fdident qcm --band delta on a short C-D drive: bands.csv around the fitted damper's
+    Fig. 16 numbers (its value the plain study's), each FD metric with a band of its own,
+    and the truth's study inside every band; summary.md says which covariance."""
+    from fdident.ride.study import StudySettings, run_study
+
+    truth, result, path, _ = fitted
+    out = tmp_path / "qcm"
+    flags = ["--roads", "C-D", "--speeds", "20", "--seeds", "0", "--distance", "20"]
+    assert main(["qcm", "--params", str(path), "--out", str(out), "--workers", "1",
+                 "--no-plots", "--band", "delta", *flags]) == 0  # fmt: skip
+    bands = pd.read_csv(out / "bands.csv")
+    assert np.all((bands["low"] <= bands["value"] + 1e-12) & (bands["value"] <= bands["high"]
+                                                              + 1e-12))  # fmt: skip
+    fd = bands[bands["metric"].str.startswith("fd_") & ~bands["metric"].str.contains("fraction")]
+    assert np.all(fd["high"] > fd["low"])
+    settings = StudySettings(roads=("C-D",), speeds=(20.0,), seeds=(0,), distance=20.0)
+    summary = run_study(truth, settings, workers=1).summary.iloc[0]
+    for _, row in bands.iterrows():
+        assert row["low"] - 1e-9 <= summary[f"{row['metric']} mean"] <= row["high"] + 1e-9, row
+    assert result.interval_method in (out / "summary.md").read_text(encoding="utf-8")

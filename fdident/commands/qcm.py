@@ -46,6 +46,16 @@ def add_parser(subparsers) -> None:
         parser, " (not variant: both dampers are driven); overrides model_options of --config"
     )
     add_parallel_arguments(parser, "road cases")
+    parser.add_argument(
+        "--band", choices=("delta", "sampled", "replicates"), default=None,
+        help="also the 95 %% band of every Fig. 16 number from the fitted.yaml's parameter "
+        "covariance (fdident.ride.bands; delta: 2n+1 studies for n free parameters): bands.csv",
+    )  # fmt: skip
+    parser.add_argument(
+        "--band-method",
+        metavar="METHOD",
+        help="interval method of the band (default: the fit's ci95)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
     parser.set_defaults(run=run)
@@ -108,10 +118,32 @@ def run(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
         progress=progress,
     )
+    bands, band_note = None, None
+    if args.band:
+        from fdident.bands import read_uncertainty
+        from fdident.ride.bands import study_bands
+
+        uncertainty, band_note = read_uncertainty(args.params, args.band_method)
+        if args.group:
+            uncertainty, band_note = None, "no band: the band covers one parameter set"
+        if uncertainty is not None:
+            say(f"band: {args.band} propagation of the {uncertainty.method} covariance")
+            bands = study_bands(params, uncertainty, settings, quarter_car,
+                                propagation=args.band, workers=args.workers,
+                                scheduler=args.scheduler)  # fmt: skip
+        else:
+            say(f"note: {band_note}")
     with staged_output(args.out) as staging:
         written = write_study(
             result, staging, str(args.params), str(args.qcm), plots=not args.no_plots
         )
+        if bands is not None:
+            from fdident.ride.bands import write_bands
+
+            written += write_bands(*bands, staging)
+        elif band_note:
+            with (staging / "summary.md").open("a", encoding="utf-8") as fh:
+                fh.write(f"\n{band_note}.\n")
     names = ", ".join(path.name for path in written)
     say(f"wrote {names} to {args.out} in {result.wall_time:.1f} s")
     return 0
