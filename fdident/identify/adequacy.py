@@ -107,14 +107,29 @@ def assess(runs, fitted: dict[str, pd.DataFrame]) -> Adequacy:
             "ratio_rebound": rms(residual[rebound]) / sigma,
             "ratio_compression": rms(residual[~rebound]) / sigma,
             "systematic": systematic,
-            "misfit": systematic > SYSTEMATIC_LIMIT,
+            "misfit": bool(systematic > SYSTEMATIC_LIMIT),
         })  # fmt: skip
     table = pd.DataFrame(rows)
-    total = math.sqrt(float(np.mean(table["rms [N]"] ** 2)))
-    noise = math.sqrt(float(np.mean(table["noise_sigma [N]"] ** 2)))
-    ratio = total / max(noise, 1e-12)
-    adequate = table["misfit"].mean() <= MISFIT_SHARE and ratio <= TOTAL_LIMIT
-    return Adequacy(bool(adequate), ratio, table)
+    ratio = overall_ratio(table["rms [N]"].to_numpy(), table["noise_sigma [N]"].to_numpy())
+    adequate = verdict_from_table(table["systematic"].to_numpy(), table["rms [N]"].to_numpy(),
+                                  table["noise_sigma [N]"].to_numpy())  # fmt: skip
+    return Adequacy(adequate, ratio, table)
+
+
+def overall_ratio(rms: np.ndarray, noise: np.ndarray) -> float:
+    """RMS over runs of the RMS residual, over the RMS over runs of the noise σ [1]."""
+    total = math.sqrt(float(np.mean(np.asarray(rms) ** 2)))
+    return total / max(math.sqrt(float(np.mean(np.asarray(noise) ** 2))), 1e-12)
+
+
+def verdict_from_table(systematic, rms, noise, systematic_limit: float = SYSTEMATIC_LIMIT,
+                       misfit_share: float = MISFIT_SHARE,
+                       total_limit: float = TOTAL_LIMIT) -> bool:  # fmt: skip
+    """The verdict from per-run systematic residual / σ [1], RMS residual [N] and noise σ [N]:
+    adequate unless more than ``misfit_share`` of the runs have a systematic residual above
+    ``systematic_limit`` × σ or the overall ratio exceeds ``total_limit``."""
+    misfit = np.asarray(systematic, dtype=float) > systematic_limit  # NaN (one cycle): not
+    return bool(misfit.mean() <= misfit_share and overall_ratio(rms, noise) <= total_limit)
 
 
 def systematic_rms(phase: np.ndarray, residual: np.ndarray, bins: int | None = None) -> float:
