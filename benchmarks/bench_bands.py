@@ -103,6 +103,20 @@ def main() -> None:
                          f"{np.median(relative):.3f} | {np.max(relative):.3f} | {ratio} | "
                          f"{inside}/{expected.size} |")  # fmt: skip
             print(lines[-1], flush=True)
+    # The sampling error alone: ln p is exactly linear in the coordinates, so there the two
+    # propagations differ only by the Monte Carlo error of the sampled quantiles.
+    names = ci95.names
+
+    def logs(parameters):
+        return np.log([parameters[n] for n in names])
+
+    delta = propagate(logs, fitted, ci95).half_width
+    lines += ["", f"Sampling error alone ({ci95.method}, ln p of the {len(names)} free "
+              "parameters, exactly linear in the coordinates): sampled / delta half-width, "
+              "median (range), same seed:", ""]  # fmt: skip
+    for samples in (args.samples, 10 * args.samples):
+        r = propagate(logs, fitted, ci95, "sampled", samples=samples, seed=3).half_width / delta
+        lines.append(f"- {samples} samples: {np.median(r):.3f} ({r.min():.3f}-{r.max():.3f})")
     lines += ["", f"Wall {time.perf_counter() - started:.0f} s in all.", ""]
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "bands.md").write_text("\n".join(lines))

@@ -79,14 +79,12 @@ def off_start(truth, free, factor=0.3):
     )
 
 
-def make_data(
-    truth, plan: TestPlan, smoothing: float, xnoise: float, seed: int, options: dict | None = None
-) -> Traces:
-    """Noise-free runs of the generating model (``options``: more generating model options),
-    then per-run force noise, displacement noise and force offsets (module text)."""
-    simulator = Simulator({"smoothing": smoothing, **(options or {})})
+def make_data(truth, plan: TestPlan, smoothing: float, xnoise: float, seed: int) -> Traces:
+    """Noise-free runs of the generating model, then per-run force noise, displacement noise
+    and force offsets (module text)."""
     clean, skipped = synthesize(truth, plan, noise=0.0, displacement_noise=0.0, cycles=2,
-                                sample_rate=1000.0, seed=seed, simulator=simulator)  # fmt: skip
+                                sample_rate=1000.0, seed=seed,
+                                simulator=Simulator({"smoothing": smoothing}))  # fmt: skip
     if skipped:
         raise RuntimeError(f"runs beyond the stroke: {skipped}")
     rng = np.random.default_rng(10_000 + seed)
