@@ -161,3 +161,37 @@ def test_qcm_band_holds_the_truths_metrics_and_names_its_method(fitted, tmp_path
     for _, row in bands.iterrows():
         assert row["low"] - 1e-9 <= summary[f"{row['metric']} mean"] <= row["high"] + 1e-9, row
     assert result.interval_method in (out / "summary.md").read_text(encoding="utf-8")
+
+
+def test_replicates_band_is_the_percentile_interval_of_the_bootstrap_replicates(fitted, tmp_path):
+    """With bootstrap/bootstrap.csv beside the fitted.yaml (as fdident fit --bootstrap writes
+    it, in file units), the replicates band of each parameter is the 2.5-97.5 % quantile of
+    the replicates; a file without replicates refuses that propagation by name."""
+
+    import yaml
+
+    from fdident.identify.bootstrap import BootstrapResult
+
+    _, result, path, _ = fitted
+    folder = tmp_path / "fit"
+    folder.mkdir()
+    document = yaml.safe_load(path.read_text(encoding="utf-8"))
+    u, _ = read_uncertainty(path)
+    with pytest.raises(ConfigError, match="no bootstrap replicates"):
+        propagate(lambda p: np.array([p["A_CO"]]), result.parameters, u, "replicates")
+    rng = np.random.default_rng(4)
+    values = np.array([result.parameters[k] for k in FREE])
+    samples = values * np.exp(rng.normal(0.0, 0.02, (40, len(FREE))))
+    BootstrapResult(list(FREE), "runs", samples, dict(zip(FREE, values, strict=True))).write(
+        folder / "bootstrap"
+    )
+    document["fit"]["bootstrap"] = {"scheme": "runs", "replicates": 40, "converged": 40}
+    (folder / "fitted.yaml").write_text(yaml.safe_dump(document), encoding="utf-8")
+    u, _ = read_uncertainty(folder / "fitted.yaml")
+    assert u.replicates.shape == (40, len(FREE)) and u.replicate_method == "bootstrap-runs"
+    band = propagate(lambda p: np.array([p[k] for k in FREE]), result.parameters, u,
+                     "replicates", samples=40)  # fmt: skip
+    low, high = np.quantile(samples, [0.025, 0.975], axis=0)
+    assert band.low == pytest.approx(low, rel=1e-7)
+    assert band.high == pytest.approx(high, rel=1e-7)
+    assert "40 bootstrap-runs replicates" in band.description
