@@ -195,3 +195,28 @@ def test_replicates_band_is_the_percentile_interval_of_the_bootstrap_replicates(
     assert band.low == pytest.approx(low, rel=1e-7)
     assert band.high == pytest.approx(high, rel=1e-7)
     assert "40 bootstrap-runs replicates" in band.description
+
+
+def test_simulate_band_brackets_every_peak_and_holds_the_truths(fitted, tmp_path):
+    """fdident simulate --band delta on the FALLOFF plan: peaks.csv carries each peak's band
+    around it, the generating damper's peaks inside (as propagate gives them above)."""
+    truth, _, path, _ = fitted
+    plan = tmp_path / "plan.yaml"
+    plan.write_text("name: falloff\nfrequencies: {value: [2, 4, 8, 12], unit: Hz}\n"
+                    "peak_velocities: {value: [0.15, 0.5], unit: m/s}\n")  # fmt: skip
+    out = tmp_path / "sim"
+    assert main(["simulate", "--params", str(path), "--plan", str(plan), "--out", str(out),
+                 "--band", "delta", "--quiet"]) == 0  # fmt: skip
+    peaks = pd.read_csv(out / "peaks.csv")
+    expected = falloff(truth).reshape(-1, 2)
+    order = [(r.frequency, r.peak_velocity) for r in FALLOFF.runs]
+    peaks = peaks.set_index(["frequency [Hz]", "peak_velocity [m/s]"]).loc[order]
+    for k, kind in enumerate(("rebound", "compression")):
+        low, high = peaks[f"{kind}_low [N]"].to_numpy(), peaks[f"{kind}_high [N]"].to_numpy()
+        assert np.all((low <= peaks[f"{kind}_force [N]"] + 1e-9)
+                      & (peaks[f"{kind}_force [N]"] <= high + 1e-9))  # fmt: skip
+        # peaks.csv holds 6 digits: a band of no width (the compression peaks do not depend
+        # on these free parameters) is read to within them
+        tol = 1e-5 * np.abs(expected[:, k])
+        assert np.all((low - tol <= expected[:, k]) & (expected[:, k] <= high + tol))
+    assert (out / "falloff.png").is_file()

@@ -86,3 +86,30 @@ def report_bands(traces, params, uncertainty: ParameterUncertainty,
     widest = float(np.max(band.half_width)) if band.half_width.size else 0.0
     return ReportBands(table, loops, f"{band.description}; half-width up to {widest:.3g} N",
                        band.evaluations)  # fmt: skip
+
+
+def plan_bands(simulator, params, plan, uncertainty: ParameterUncertainty, *,
+               propagation: str = "delta",
+               samples: int = 64) -> tuple[pd.DataFrame, str]:  # fmt: skip
+    """The 95 % band of the steady-state peak forces of every run of a sine plan (the falloff
+    curve): one row per run with ``frequency [Hz]``, ``peak_velocity [m/s]``,
+    ``rebound_low [N]``, ``rebound_high [N]``, ``compression_low [N]``,
+    ``compression_high [N]`` (compression as a magnitude; NaN where a run failed), and the
+    line that says where the band comes from."""
+
+    def quantity(parameters):
+        out = []
+        for entry in simulator.run_plan(parameters, plan):
+            r = entry.result
+            out += [r.peak_rebound_force, r.peak_compression_force] if r else [np.nan, np.nan]
+        return np.array(out)
+
+    band = propagate(quantity, params, uncertainty, propagation, samples=samples)
+    frame = pd.DataFrame({
+        "frequency [Hz]": [run.frequency for run in plan.runs],
+        "peak_velocity [m/s]": [run.peak_velocity for run in plan.runs],
+        "rebound_low [N]": band.low[0::2], "rebound_high [N]": band.high[0::2],
+        "compression_low [N]": band.low[1::2], "compression_high [N]": band.high[1::2],
+    })  # fmt: skip
+    widest = float(np.nanmax(band.half_width)) if band.half_width.size else 0.0
+    return frame, f"{band.description}; half-width up to {widest:.3g} N"

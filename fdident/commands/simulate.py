@@ -31,6 +31,16 @@ def add_parser(subparsers) -> None:
     )
     parser.add_argument("--out", required=True, type=Path, help="output folder")
     add_model_arguments(parser)
+    parser.add_argument(
+        "--band", choices=("delta", "sampled", "replicates"), default=None,
+        help="also the 95 %% band of every peak (peaks.csv, falloff.png) from a fitted.yaml's "
+        "parameter covariance (fdident.bands; delta: 2n+1 plans for n free parameters)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--band-method",
+        metavar="METHOD",
+        help="interval method of the band (default: the fit's ci95)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
     parser.set_defaults(run=run)
@@ -53,6 +63,19 @@ def run(args) -> int:
     results = simulator.run_plan(params, plan, progress=progress)
     elapsed = time.perf_counter() - start
     table = peaks_table(results)
+    band, band_note = None, None
+    if args.band:
+        from fdident.analysis.prediction import plan_bands
+        from fdident.bands import read_uncertainty
+
+        uncertainty, band_note = read_uncertainty(args.params, args.band_method)
+        if args.group:
+            uncertainty, band_note = None, "no band: the band covers one parameter set"
+        if uncertainty is not None:
+            band, band_note = plan_bands(simulator, params, plan, uncertainty,
+                                         propagation=args.band)  # fmt: skip
+            table = table.join(band.drop(columns=["frequency [Hz]", "peak_velocity [m/s]"]))
+        say(f"{'band' if band is not None else 'note'}: {band_note}")
     with staged_output(args.out) as staging:
         table.to_csv(staging / "peaks.csv", index=False, float_format="%.6g")
         traces = staging / "traces"
@@ -63,14 +86,15 @@ def run(args) -> int:
                     traces / f"{entry.run.name}.csv", index=False, float_format="%.8g"
                 )
         if not args.no_plots:
-            write_plots(results, staging)
+            write_plots(results, staging, band, band_note)
     ok = int((table["status"] == "ok").sum())
     say(f"simulated {ok} of {len(table)} runs in {elapsed:.2f} s; outputs in {args.out}")
     return 0
 
 
-def write_plots(results, out_dir: Path) -> None:
-    """Loop plots (Figs. 12-13) and the force falloff (Fig. 14b) of a simulated plan."""
+def write_plots(results, out_dir: Path, band=None, band_note=None) -> None:
+    """Loop plots (Figs. 12-13) and the force falloff (Fig. 14b) of a simulated plan, the
+    falloff with the 95 % band of :func:`fdident.analysis.prediction.plan_bands` if given."""
     from fdident.analysis import plots
     from fdident.analysis.metrics import peak_table
 
@@ -86,4 +110,9 @@ def write_plots(results, out_dir: Path) -> None:
                 title=f"Simulated loops, peak velocity {velocity:g} m/s",
             )
     falloff = peak_table((f, v, result) for (f, v), result in by_key.items())
-    plots.plot_falloff(out_dir / "falloff.png", falloff, title="Simulated force falloff")
+    shade = None
+    if band is not None:  # the band's rows in the falloff's order
+        rows = band.set_index(["frequency [Hz]", "peak_velocity [m/s]"])
+        shade = rows.loc[list(by_key)].reset_index(drop=True)
+    plots.plot_falloff(out_dir / "falloff.png", falloff, title="Simulated force falloff",
+                       band=shade, band_note=band_note)  # fmt: skip
