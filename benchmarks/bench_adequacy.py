@@ -227,7 +227,8 @@ def calibrate(runs: pd.DataFrame, header: str) -> str:
     lines += ["", "Two-fold cross-validation (thresholds chosen on one half of the dampers, "
               "judged on the other):", "",
               "| chosen on | thresholds | held-out: adequate called inadequate | held-out: "
-              "inadequate called adequate |", "|---|---|---|---|"]  # fmt: skip
+              "inadequate called adequate | the current thresholds on the same half |",
+              "|---|---|---|---|---|"]  # fmt: skip
     for parity in (0, 1):
         train = runs[runs["damper"] % 2 == parity]
         test = runs[runs["damper"] % 2 != parity]
@@ -235,9 +236,11 @@ def calibrate(runs: pd.DataFrame, header: str) -> str:
             continue
         limits, _ = choose(train)
         fa, miss, n_good, n_bad = rates(verdicts(test, limits))
+        fa0, miss0, _, _ = rates(verdicts(test, current))
         lines.append(f"| {'even' if parity == 0 else 'odd'} dampers | {limits[0]:g}, "
                      f"{limits[1]:g}, {limits[2]:g} | {100 * fa:.0f} % of {n_good} | "
-                     f"{100 * miss:.0f} % of {n_bad} |")  # fmt: skip
+                     f"{100 * miss:.0f} % of {n_bad} | {100 * fa0:.0f} % and "
+                     f"{100 * miss0:.0f} % |")  # fmt: skip
     lines += ["", "Where the verdict is decided, per class (converged fits): the overall RMS "
               "residual / noise and the share of runs whose systematic residual exceeds the "
               f"calibrated limit ({chosen[0]:g}):", "",

@@ -20,6 +20,12 @@ the bundled example set 3 of 9 runs (two at 0.05 m/s), 1.05; ten blind dampers o
 all velocities, and 1.25; the MR damper fitted with the hydraulic model 10 of 10 and 12.
 A fixed parameter that the free ones can compensate (k_a and p_max left at Tab. 1 on the
 ten dampers) gave 1.08-1.13: that misspecification does not show in the forces at all.
+
+Calibrated on a seeded family of 66 fits (``benchmarks/bench_adequacy.py``, README
+"Uncertainty"): with these thresholds no fit of the generating model was called inadequate
+(0 of 24, displacement noise up to 40 µm), 6 of 42 misspecified fits were called adequate,
+all of them differences near the noise floor (smoothing 0.005 MPa, 5 N of seal friction);
+a grid search found no thresholds that did better on held-out dampers.
 """
 
 from __future__ import annotations
