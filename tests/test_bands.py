@@ -139,7 +139,6 @@ def test_heatmap_band_holds_the_model_peaks_and_names_its_method(fitted, tmp_pat
     assert "no parameter covariance" in (tab1 / "report.md").read_text()
 
 
-@pytest.mark.slow
 def test_qcm_band_holds_the_truths_metrics_and_names_its_method(fitted, tmp_path):
     """fdident qcm --band delta on a short C-D drive: bands.csv around the fitted damper's
     Fig. 16 numbers (its value the plain study's), each FD metric with a band of its own,
