@@ -39,6 +39,9 @@ METHODS = {
     "correlated within a run (a run's systematic misfit counts as one draw)",
     "jackknife-runs": "delete-one-run jackknife, each run's removal a Gauss-Newton step "
     "from the optimum: (G−1)/G·Σ(δ_g − δ̄)(δ_g − δ̄)ᵀ, t with G − 1 degrees of freedom",
+    "jackknife-floor": "the run jackknife, never narrower than Wald in any direction: "
+    "C_J + (C_W − C_J)⁺ (the positive part of the difference), which dominates both; t with "
+    "G − 1 degrees of freedom (a jackknife over few runs is itself uncertain)",
     "discrepancy": "the cycle sandwich plus a model discrepancy (Kennedy & O'Hagan) per run "
     "whose covariance is the autocovariance, in phase, of the run's cycle-repeating residual",
     "set-membership": "every parameter set whose fit is worse by less than the energy of "
@@ -145,6 +148,9 @@ def analyse(problem, w: np.ndarray) -> Uncertainty:
             )
         groups = len(problem.layouts) - 1
         result.methods["jackknife-runs"] = Covariance("jackknife-runs", cov, groups)
+        floor = dominating(np.nan_to_num(cov), np.nan_to_num(cov_theta))
+        floor[undetermined, :] = floor[:, undetermined] = np.nan
+        result.methods["jackknife-floor"] = Covariance("jackknife-floor", floor, groups)
     blocks = cycle_blocks(problem)
     extra, energy = systematic_parts(problem, projected, e)
     # Set membership: every θ whose fit is worse by less than the cycle-repeating residual's
@@ -160,6 +166,13 @@ def analyse(problem, w: np.ndarray) -> Uncertainty:
     result.methods["discrepancy"] = Covariance("discrepancy", cov, dof)
     _identifiability(problem, w, result)
     return result
+
+
+def dominating(first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """first + (second − first)⁺: a covariance no smaller than either in any direction (the
+    positive part of the difference by its eigen-decomposition)."""
+    values, vectors = np.linalg.eigh(0.5 * ((second - first) + (second - first).T))
+    return first + (vectors * np.clip(values, 0.0, None)) @ vectors.T
 
 
 def cycle_blocks(problem) -> np.ndarray:

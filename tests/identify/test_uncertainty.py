@@ -180,3 +180,19 @@ def test_default_intervals_hold_the_truth_where_todays_wald_intervals_do_not(fd_
         assert np.sqrt(b / a) <= 1.15
     assert wald_held <= 3
     assert default_held >= 11
+
+
+def test_jackknife_floor_dominates_both_covariances_in_every_direction():
+    """C_J + (C_W − C_J)⁺ is no smaller than either covariance along any direction, and equal
+    to the larger where one dominates the other."""
+    from fdident.identify.uncertainty import dominating
+
+    rng = np.random.default_rng(8)
+    a, b = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
+    first, second = a @ a.T, b @ b.T
+    both = dominating(first, second)
+    for _ in range(200):
+        u = rng.normal(size=3)
+        assert u @ both @ u >= max(u @ first @ u, u @ second @ u) - 1e-9
+    assert np.allclose(dominating(first, first + second), first + second)
+    assert np.allclose(dominating(first + second, second), first + second)
