@@ -302,9 +302,11 @@ class FitResult:
                     "error, so the interval holds every parameter set whose fit is worse by "
                     "less than that systematic misfit; chosen by measurement "
                     "(benchmarks/bench_coverage.py)")  # fmt: skip
-        if self.interval_method == "jackknife-runs":
+        if self.interval_method in ("jackknife-runs", "jackknife-floor"):
+            floor = (", never narrower than Wald (a jackknife over few runs is itself "
+                     "uncertain)" if self.interval_method == "jackknife-floor" else "")  # fmt: skip
             return ("how far the estimate moves when one run is left out: the runs' "
-                    f"disagreement{shows}; chosen by measurement "
+                    f"disagreement{floor}{shows}; chosen by measurement "
                     "(benchmarks/bench_coverage.py)")  # fmt: skip
         if self.interval_method == "wald" and len(self.intervals) > 1:
             return (f"fewer than {MIN_JACKKNIFE_RUNS} runs and {MIN_BLOCKS} cycles: too few "

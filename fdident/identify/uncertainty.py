@@ -56,7 +56,7 @@ METHODS = {
 
 # Chosen by measurement (benchmarks/bench_coverage.py): the interval in ci95 of an adequate
 # fit, and of one whose residual shows model-form error.
-STATISTICAL_METHOD = "jackknife-runs"
+STATISTICAL_METHOD = "jackknife-floor"
 MODEL_FORM_METHOD = "set-membership"
 FALLBACK_METHOD = "sandwich-cycles"  # in ci95 when there are fewer than MIN_JACKKNIFE_RUNS
 MIN_JACKKNIFE_RUNS = 6
