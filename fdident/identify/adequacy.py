@@ -20,6 +20,12 @@ the bundled example set 3 of 9 runs (two at 0.05 m/s), 1.05; ten blind dampers o
 all velocities, and 1.25; the MR damper fitted with the hydraulic model 10 of 10 and 12.
 A fixed parameter that the free ones can compensate (k_a and p_max left at Tab. 1 on the
 ten dampers) gave 1.08-1.13: that misspecification does not show in the forces at all.
+
+Calibrated on a seeded family of 66 fits (``benchmarks/bench_adequacy.py``, README
+"Uncertainty"): with these thresholds no fit of the generating model was called inadequate
+(0 of 24, displacement noise up to 40 µm), 6 of 42 misspecified fits were called adequate,
+all of them differences near the noise floor (smoothing 0.005 MPa, 5 N of seal friction);
+a grid search found no thresholds that did better on held-out dampers.
 """
 
 from __future__ import annotations
@@ -107,14 +113,29 @@ def assess(runs, fitted: dict[str, pd.DataFrame]) -> Adequacy:
             "ratio_rebound": rms(residual[rebound]) / sigma,
             "ratio_compression": rms(residual[~rebound]) / sigma,
             "systematic": systematic,
-            "misfit": systematic > SYSTEMATIC_LIMIT,
+            "misfit": bool(systematic > SYSTEMATIC_LIMIT),
         })  # fmt: skip
     table = pd.DataFrame(rows)
-    total = math.sqrt(float(np.mean(table["rms [N]"] ** 2)))
-    noise = math.sqrt(float(np.mean(table["noise_sigma [N]"] ** 2)))
-    ratio = total / max(noise, 1e-12)
-    adequate = table["misfit"].mean() <= MISFIT_SHARE and ratio <= TOTAL_LIMIT
-    return Adequacy(bool(adequate), ratio, table)
+    ratio = overall_ratio(table["rms [N]"].to_numpy(), table["noise_sigma [N]"].to_numpy())
+    adequate = verdict_from_table(table["systematic"].to_numpy(), table["rms [N]"].to_numpy(),
+                                  table["noise_sigma [N]"].to_numpy())  # fmt: skip
+    return Adequacy(adequate, ratio, table)
+
+
+def overall_ratio(rms: np.ndarray, noise: np.ndarray) -> float:
+    """RMS over runs of the RMS residual, over the RMS over runs of the noise σ [1]."""
+    total = math.sqrt(float(np.mean(np.asarray(rms) ** 2)))
+    return total / max(math.sqrt(float(np.mean(np.asarray(noise) ** 2))), 1e-12)
+
+
+def verdict_from_table(systematic, rms, noise, systematic_limit: float = SYSTEMATIC_LIMIT,
+                       misfit_share: float = MISFIT_SHARE,
+                       total_limit: float = TOTAL_LIMIT) -> bool:  # fmt: skip
+    """The verdict from per-run systematic residual / σ [1], RMS residual [N] and noise σ [N]:
+    adequate unless more than ``misfit_share`` of the runs have a systematic residual above
+    ``systematic_limit`` × σ or the overall ratio exceeds ``total_limit``."""
+    misfit = np.asarray(systematic, dtype=float) > systematic_limit  # NaN (one cycle): not
+    return bool(misfit.mean() <= misfit_share and overall_ratio(rms, noise) <= total_limit)
 
 
 def systematic_rms(phase: np.ndarray, residual: np.ndarray, bins: int | None = None) -> float:
