@@ -118,7 +118,8 @@ class _Linearisation:
         w[free_nodes] += self.dn0 + self.dn_theta @ d
         if p.n_offsets:
             full = self.r_tilde + self.j_tilde @ d  # with the current offsets
-            w[p.index_offsets] -= p.force_scale * p.run_means(full)
+            # A run's offset o adds weight · o / force_scale to each of its residuals.
+            w[p.index_offsets] -= p.force_scale * p.run_means(full) / p.run_weights
         w[p.index_e] = model  # replaced by r(w) when the trial is evaluated
         return w
 

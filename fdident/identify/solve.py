@@ -93,6 +93,9 @@ class FitSettings:
         relative cost decrease below ``tol``).
     mu_strategy
         IPOPT barrier update: ``monotone`` (default) or ``adaptive``.
+    ipopt_options
+        Further IPOPT options, passed on as they are (e.g. ``nlp_scaling_method: none``,
+        ``bound_push: 1e-8``); they override the ones above.
     force_scale
         Residual scale [N] (0 = 1 % of the largest measured force).
     threads
@@ -120,6 +123,7 @@ class FitSettings:
     acceptable_tol: float = 1e-5
     acceptable_iter: int = 3
     mu_strategy: str = "monotone"
+    ipopt_options: dict = field(default_factory=dict)
     force_scale: float = 0.0
     threads: int = 2
     noise_weights: bool = True
@@ -138,6 +142,12 @@ class FitSettings:
         if not self.model_rate >= 0:
             raise ConfigError(f"model_rate must be >= 0 Hz, got {self.model_rate!r}")
         ModelOptions.from_mapping(self.model_options)
+        if not isinstance(self.ipopt_options, dict) or not all(
+            isinstance(k, str) and isinstance(v, (str, int, float))
+            for k, v in self.ipopt_options.items()
+        ):
+            raise ConfigError(f"ipopt_options must map option names to values, got "
+                              f"{self.ipopt_options!r}")  # fmt: skip
         return self
 
     @classmethod
@@ -225,14 +235,13 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
     w, status, success, iterations, initial_cost, final_cost = solve(
         problem, settings, progress, say, log_file
     )
-    # The weights from the effective noise need a second solve from the first one's optimum,
-    # which only the trust region starts from a given θ; the multiple-shooting solvers keep
-    # the force-noise weights (fitted.yaml's run_noise says which).
-    if noise is not None and success and settings.solver == "trust-region":
+    # The weights from the effective noise need a second solve, from the first one's optimum
+    # (every solver: the same least-squares problem whichever solves it).
+    if noise is not None and success:
         noise = weights.effective_noise(problem, w, noise)
         problem.set_run_weights(noise.weights)
         say("weights from the effective noise (force and propagated displacement noise)")
-        w, status, success, more, _, final_cost = _trust_region(
+        w, status, success, more, _, final_cost = solve(
             problem, settings, progress, say, log_file, theta0=w[problem.index_theta]
         )
         iterations += more
@@ -286,14 +295,30 @@ def at_model_rate(runs: list, model_rate: float) -> tuple[list, str]:
     return [decimate_run(run, k) for run, k in zip(runs, factors, strict=True)], text
 
 
-def _ipopt(problem: ShootingProblem, settings: FitSettings, progress, say, log_file):
-    """The lifted multiple-shooting problem solved by IPOPT, re-pinned until it settles."""
-    callback = None if progress is None else _IterationCallback(problem, progress)
-    solver = _solver(problem, settings, callback, log_file)
-    n_g = problem.n_g
-    theta, iterations, pinned_at = np.zeros(problem.n_free), 0, None
+@dataclass
+class _Solved:
+    """One solve of the lifted problem from one pinning of the first nodes."""
+
+    w: np.ndarray
+    status: str
+    success: bool
+    iterations: int
+    cost: float
+
+
+def _repinned(problem: ShootingProblem, say, solve_once, theta0=None):
+    """The lifted problem solved from θ0 (default: the start) by ``solve_once(attempt, w0)``
+    -> :class:`_Solved`, with each run's first node re-pinned at the fitted parameters and
+    the problem solved again until the pinned nodes move by less than REPIN_TOLERANCE.
+
+    Both multiple-shooting solvers use it. Still moving after MAX_REPINNING re-pinnings is a
+    failed fit, and its status says so (with how far they moved); a failed solve ends it.
+    Returns (w, status, success, iterations, initial cost, final cost).
+    """
     pinned = problem.first_node_indices()
-    for attempt in range(MAX_REPINNING + 1):
+    theta = np.zeros(problem.n_free) if theta0 is None else np.asarray(theta0, dtype=float)
+    iterations, pinned_at, solved = 0, None, None
+    for attempt in range(MAX_REPINNING + 2):
         say(f"simulating {'the start' if attempt == 0 else 'the fit'} through {len(problem.runs)} "
             "measured inputs")  # fmt: skip
         w0 = problem.initial_guess(theta)
@@ -303,31 +328,58 @@ def _ipopt(problem: ShootingProblem, settings: FitSettings, progress, say, log_f
             moved = float(np.max(np.abs(w0[pinned] - pinned_at)))
             if moved < REPIN_TOLERANCE:
                 break
+            if attempt > MAX_REPINNING:
+                assert solved is not None  # attempt 0 solved
+                solved.success = False
+                solved.status = (
+                    f"Not_Converged (first nodes still moving after {MAX_REPINNING} "
+                    f"re-pinnings: by {moved:.2g}, tolerance {REPIN_TOLERANCE:g})"
+                )
+                break
             say(f"re-pinning each run's first node at the fitted parameters (moved {moved:.2g})")
-        if attempt == 1:  # close to the solution: start IPOPT with a small barrier parameter
-            solver = _solver(problem, settings, callback, log_file, resolve=True)
-        low, high = problem.bounds(w0)
         pinned_at = w0[pinned]
+        solved = solve_once(attempt, w0)
+        iterations += solved.iterations
+        theta = solved.w[problem.index_theta]
+        if not solved.success:
+            break
+    return solved.w, solved.status, solved.success, iterations, initial_cost, solved.cost
+
+
+def _ipopt(problem: ShootingProblem, settings: FitSettings, progress, say, log_file,
+           theta0=None):  # fmt: skip
+    """The lifted multiple-shooting problem solved by IPOPT, re-pinned until it settles."""
+    callback = None if progress is None else _IterationCallback(problem, progress)
+    solvers = {}
+    n_g = problem.n_g
+
+    def once(attempt, w0):
+        # Close to the solution (a re-pinned or a weighted second solve): a small barrier.
+        resolve = attempt > 0 or theta0 is not None
+        if resolve not in solvers:
+            solvers[resolve] = _solver(problem, settings, callback, log_file, resolve=resolve)
+        solver = solvers[resolve]
+        low, high = problem.bounds(w0)
         solution = solver(x0=np.clip(w0, low, high), lbx=low, ubx=high,
                           lbg=np.zeros(n_g), ubg=np.zeros(n_g))  # fmt: skip
         stats = solver.stats()
-        iterations += int(stats["iter_count"])
-        w = np.asarray(solution["x"]).ravel()
-        theta = w[problem.index_theta]
-        if not stats["success"]:
-            break
-    return (w, stats["return_status"], bool(stats["success"]), iterations, initial_cost,
-            float(solution["f"]))  # fmt: skip
+        return _Solved(np.asarray(solution["x"]).ravel(), stats["return_status"],
+                       bool(stats["success"]), int(stats["iter_count"]),
+                       float(solution["f"]))  # fmt: skip
+
+    return _repinned(problem, say, once, theta0)
 
 
-def _gauss_newton(problem: ShootingProblem, settings: FitSettings, progress, say, log_file):
+def _gauss_newton(problem: ShootingProblem, settings: FitSettings, progress, say, log_file,
+                  theta0=None):  # fmt: skip
     """The lifted multiple-shooting problem solved by constrained Gauss–Newton
     (:mod:`fdident.identify.gauss_newton`), re-pinned until the pinned first nodes settle."""
     log = None if log_file is None else Path(log_file)
-    if log is not None:
-        log.write_text("multiple-shooting constrained Gauss-Newton (condensed, trust region)"
-                       "\niter cost max_gap max_step radius promised\n",
-                       encoding="utf-8")  # fmt: skip
+    if log is not None:  # a second solve (from theta0) goes on in the same log
+        with log.open("w" if theta0 is None else "a", encoding="utf-8") as out:
+            out.write("multiple-shooting constrained Gauss-Newton (condensed, trust region)"
+                      f"{'' if theta0 is None else ', from the previous solution'}"
+                      "\niter cost max_gap max_step radius promised\n")  # fmt: skip
     count = [-1]
 
     def report(iteration, cost, gap, step, radius, promised):
@@ -340,31 +392,14 @@ def _gauss_newton(problem: ShootingProblem, settings: FitSettings, progress, say
         if progress is not None:
             progress(count[0], cost, gap, step)
 
-    theta, iterations, pinned_at = np.zeros(problem.n_free), 0, None
-    pinned = problem.first_node_indices()
-    for attempt in range(MAX_REPINNING + 1):
-        say(f"simulating {'the start' if attempt == 0 else 'the fit'} through {len(problem.runs)} "
-            "measured inputs")  # fmt: skip
-        w0 = problem.initial_guess(theta)
-        if attempt == 0:
-            initial_cost = 0.5 * float(np.sum(w0[problem.index_e] ** 2))
-        else:
-            moved = float(np.max(np.abs(w0[pinned] - pinned_at)))
-            if moved < REPIN_TOLERANCE:
-                break
-            say(f"re-pinning each run's first node at the fitted parameters (moved {moved:.2g})")
-        pinned_at = w0[pinned]
+    def once(attempt, w0):
         solution = gauss_newton.solve(problem, w0, settings.max_iter, settings.tol, report)
-        iterations += solution.iterations
         say(f"Gauss-Newton: {solution.status} ({solution.iterations} sample-map calls, "
             f"cost {solution.cost:.8g})")  # fmt: skip
-        w, theta = solution.w, solution.w[problem.index_theta]
-        if not solution.success:
-            break
-    else:
-        solution.success = False
-        solution.status = f"first nodes still moving after {MAX_REPINNING} re-pinnings"
-    return w, solution.status, solution.success, iterations, initial_cost, solution.cost
+        return _Solved(solution.w, solution.status, solution.success, solution.iterations,
+                       solution.cost)  # fmt: skip
+
+    return _repinned(problem, say, once, theta0)
 
 
 def solve_with_fixed(problem: ShootingProblem, theta0: np.ndarray, fixed, settings: FitSettings,
@@ -508,6 +543,7 @@ def _solver(problem: ShootingProblem, settings: FitSettings, callback, log_file,
         ipopt["file_append"] = "yes" if resolve else "no"
     if resolve:
         ipopt["mu_init"] = 1e-5
+    ipopt.update(settings.ipopt_options)
     options["jac_g"] = problem.constraint_jacobian
     # The compiled sample map has no CasADi derivatives: nothing may ask for them.
     options.update(no_nlp_grad=True, calc_lam_p=False)
