@@ -353,7 +353,9 @@ def write_outputs(rows, family, args, header_extra: str, started: float) -> str:
         "# Blind fits of unseen synthetic dampers (benchmarks/bench_blind.py)",
         "",
         f"Synthetic data (fdident.synth, not measured): {args.n} dampers drawn with seed "
-        f"{args.seed} around Tab. 1; {header_extra}. Date {dt.datetime.now():%Y-%m-%d %H:%M}; "
+        f"{args.seed} around Tab. 1"
+        f"{f' (fitted: dampers {args.dampers})' if args.dampers else ''}; {header_extra}. "
+        f"Date {dt.datetime.now():%Y-%m-%d %H:%M}; "
         f"machine {platform.node() or '?'} ({platform.processor() or platform.machine()}, "
         f"{os.cpu_count()} cores, Python {platform.python_version()}); total wall time so far "
         f"{time.perf_counter() - started:.0f} s.",
@@ -401,7 +403,7 @@ def write_outputs(rows, family, args, header_extra: str, started: float) -> str:
     lines += ["", "## Overall", ""]
     for key in args.free_keys:
         for solver in args.solvers:
-            lines.append(f"- {summary(rows, key, args.n, solver)}")
+            lines.append(f"- {summary(rows, key, len(family), solver)}")
     skipped = [(d["index"], k, solver) for k in args.free_keys for d in family
                for solver in args.solvers
                if not any(r["damper"] == d["index"] and r["free"] == k
@@ -455,6 +457,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=10, help="dampers (default 10)")
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--runs", type=int, default=0, help="fit an evenly spread subset (0 = all)")
+    ap.add_argument("--dampers", help="fit only these dampers of the family (e.g. 1,5,7)")
     ap.add_argument("--free", choices=["14", "12", "both"], default="both")
     ap.add_argument("--budget", type=float, default=math.inf,
                     help="start no new fit after this many seconds")  # fmt: skip
@@ -487,6 +490,9 @@ def main() -> None:
     base = load_parameters(TAB1)
     plan = load_plan(PLAN)
     family = draw_family(base, args.n, args.seed)
+    if args.dampers:
+        chosen_dampers = {int(i) for i in args.dampers.split(",")}
+        family = [d for d in family if d["index"] in chosen_dampers]
     data = []
     for d in family:
         t0 = time.perf_counter()

@@ -132,13 +132,7 @@ def solve(problem: ShootingProblem, w0: np.ndarray, max_iter: int, tolerance: fl
     point (``promised``: the decrease the full Gauss–Newton step predicts).
     """
     low, high = problem.bounds(w0)
-    pinned = np.zeros(problem.n_w, dtype=bool)
-    pinned[problem.pinned] = True
-    nodes = np.arange(problem.index_nodes.start, problem.index_nodes.stop)
-    free_nodes = nodes[~pinned[nodes]]
-    if len(free_nodes) != problem.n_continuity:
-        raise FitError("the multiple-shooting Gauss–Newton needs every state of each run's "
-                           "first node pinned")  # fmt: skip
+    free_nodes = free_node_indices(problem)
     theta_low, theta_high = low[problem.index_theta], high[problem.index_theta]
     node_low, node_high = low[free_nodes], high[free_nodes]
     w = np.clip(w0, low, high)
@@ -194,6 +188,19 @@ def solve(problem: ShootingProblem, w0: np.ndarray, max_iter: int, tolerance: fl
         if accepted is None:
             continue  # the iteration limit: reported at the top of the loop
         lin = accepted
+
+
+def free_node_indices(problem: ShootingProblem) -> np.ndarray:
+    """Indices in w of the shooting nodes that are not pinned (after ``problem.bounds``):
+    the variables the continuity gaps are solved for."""
+    pinned = np.zeros(problem.n_w, dtype=bool)
+    pinned[problem.pinned] = True
+    nodes = np.arange(problem.index_nodes.start, problem.index_nodes.stop)
+    free_nodes = nodes[~pinned[nodes]]
+    if len(free_nodes) != problem.n_continuity:
+        raise FitError("the multiple-shooting Gauss–Newton needs every state of each run's "
+                       "first node pinned")  # fmt: skip
+    return free_nodes
 
 
 def _closed(problem, w, free_nodes, node_low, node_high):

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from fdident.errors import ConvergenceError
-from fdident.identify import FitSettings, fit
+from fdident.identify import FitSettings, fit, gauss_newton, solve
+from fdident.identify.problem import ShootingProblem
 from fdident.parameters import load_parameters
 from fdident.plan import load_plan
 from fdident.simulate import Simulator
@@ -29,12 +30,15 @@ def off_start(truth, free, factor=0.3):
                             for i, k in enumerate(free)})  # fmt: skip
 
 
-def test_reaches_the_trust_region_optimum_from_30_percent_off(small_traces, fd_truth):
+@pytest.mark.parametrize("noise_weights", [False, True])
+def test_reaches_the_trust_region_optimum_from_30_percent_off(small_traces, fd_truth,
+                                                              noise_weights):  # fmt: skip
+    """Unweighted, and with the per-run noise weights (both solvers then solve again with
+    the effective-noise weights from their first optimum: the same least squares)."""
     start = off_start(fd_truth, FREE)
-    # One least-squares problem for both: unweighted (the trust region alone re-weights by
-    # the effective noise and solves again, FitSettings.noise_weights).
-    reference = fit(small_traces, start, FREE, FitSettings(noise_weights=False))
-    result = fit(small_traces, start, FREE, FitSettings(solver="gauss-newton", noise_weights=False))
+    settings = {"noise_weights": noise_weights}
+    reference = fit(small_traces, start, FREE, FitSettings(**settings))
+    result = fit(small_traces, start, FREE, FitSettings(solver="gauss-newton", **settings))
     assert reference.success, reference.status
     assert result.success, result.status
     assert result.status == "Solve_Succeeded"
@@ -44,6 +48,68 @@ def test_reaches_the_trust_region_optimum_from_30_percent_off(small_traces, fd_t
         assert math.isfinite(se) and se > 0, k
         assert abs(result.parameters[k] - reference.parameters[k]) < 0.1 * se, k
         assert abs(result.parameters[k] / start[k] - 1) > 0.05, k  # it moved from the start
+    if noise_weights:
+        assert result.noise.weights == pytest.approx(reference.noise.weights, rel=1e-3)
+
+
+def test_a_step_puts_each_runs_offset_at_its_optimum_under_run_weights(small_traces, fd_truth):
+    """A run's offset o [N] adds weight · o / force_scale to its residuals: the trial point
+    of a step must set it so that the run's mean residual vanishes, whatever the weight."""
+    problem = ShootingProblem(list(small_traces), fd_truth, FREE, FitSettings())
+    problem.set_run_weights([0.25, 4.0])
+    w0 = problem.initial_guess()  # offsets at their optimum for the start
+    optimum = w0[problem.index_offsets].copy()
+    problem.bounds(w0)
+    w = w0.copy()
+    w[problem.index_offsets] += [3.0, -2.0]  # [N]
+    free_nodes = gauss_newton.free_node_indices(problem)
+    lin = gauss_newton._Linearisation(problem, w, free_nodes)
+    assert np.max(np.abs(problem.run_means(lin.r))) > 1e-3  # the offsets are off
+    trial = lin.trial(np.zeros(problem.n_free), lin.pr, free_nodes)
+    assert trial[problem.index_offsets] == pytest.approx(optimum, abs=1e-6)
+    g = problem.evaluate(trial, jacobian=False)[0]
+    residual = g[problem.n_continuity :] + trial[problem.index_e]
+    assert np.max(np.abs(problem.run_means(residual))) < 1e-9
+
+
+def test_the_stopping_rule_accepts_an_optimum_and_refuses_an_open_gap(small_traces, fd_truth):
+    """Converged means closed gaps and a full step that promises < tol of the cost: from the
+    trust region's optimum one call proves it; the same point with one node moved by 0.05
+    MPa does not pass (one call allowed); a tolerance below what the step promises there
+    ends loudly, never as success."""
+    start = off_start(fd_truth, FREE)
+    settings = FitSettings(noise_weights=False)
+    reference = fit(small_traces, start, FREE, settings)
+    assert reference.success, reference.status
+    problem = ShootingProblem(list(small_traces), start, FREE, settings)
+    theta = problem.scaling.to_theta([reference.parameters[k] for k in FREE])
+    w0 = problem.initial_guess(theta)
+    at_optimum = gauss_newton.solve(problem, w0, max_iter=1, tolerance=1e-6)
+    assert at_optimum.success and at_optimum.iterations == 1, at_optimum.status
+    assert at_optimum.cost == pytest.approx(reference.final_cost, rel=1e-9)
+    opened = w0.copy()
+    opened[gauss_newton.free_node_indices(problem)[5 * problem.model.n_states]] += 0.05
+    gap = gauss_newton.solve(problem, opened, max_iter=1, tolerance=1e-6)
+    assert not gap.success
+    assert gap.status.startswith("Maximum_Iterations_Exceeded"), gap.status
+    assert float(gap.status.split("largest gap ")[1].split(",")[0]) > 1e-3, gap.status
+    strict = gauss_newton.solve(problem, w0, max_iter=20, tolerance=1e-300)
+    assert not strict.success, strict.status
+    assert strict.status.startswith(("Maximum_Iterations_Exceeded", "Stalled")), strict.status
+    assert strict.cost <= at_optimum.cost * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("solver", ["gauss-newton", "ipopt"])
+def test_first_nodes_still_moving_after_the_repinnings_end_loudly(small_traces, fd_truth,
+                                                                  monkeypatch, solver):  # fmt: skip
+    """Both multiple-shooting solvers share one re-pinning loop: with a tolerance no move
+    meets, the fit fails and says why, after MAX_REPINNING re-pinnings."""
+    monkeypatch.setattr(solve, "REPIN_TOLERANCE", 0.0)
+    monkeypatch.setattr(solve, "MAX_REPINNING", 1)
+    start = off_start(fd_truth, FREE)
+    result = fit(small_traces, start, FREE, FitSettings(solver=solver, noise_weights=False))
+    assert not result.success
+    assert "first nodes still moving after 1 re-pinnings" in result.status, result.status
 
 
 @pytest.mark.parametrize("solver", ["gauss-newton", "ipopt"])
