@@ -184,15 +184,16 @@ def fit_task(task: dict) -> dict | None:
     if reading not in _SIMULATORS:
         _SIMULATORS[reading] = Simulator({"accumulator_reference": reading})
     d["sim"] = _SIMULATORS[reading]
-    return run_one(
-        d, task["free"], task["runs"], task["start"], task.get("solver", DEFAULT), task.get("logs")
-    )
+    return run_one(d, task["free"], task["runs"], task["start"], task.get("solver", DEFAULT),
+                   task.get("logs"), task.get("noise_weights", True))  # fmt: skip
 
 
 def run_one(d: dict, free_key: str, traces_runs, start: ParameterSet,
-            solver: str = "trust-region", logs: str | None = None) -> dict:  # fmt: skip
+            solver: str = "trust-region", logs: str | None = None,
+            noise_weights: bool = True) -> dict:  # fmt: skip
     free = FREE_SETS[free_key]
-    settings = FitSettings(solver=solver, model_options={"accumulator_reference": d["reading"]})
+    settings = FitSettings(solver=solver, model_options={"accumulator_reference": d["reading"]},
+                           noise_weights=noise_weights)  # fmt: skip
     row = {"damper": d["index"], "reading": d["reading"], "free": free_key, "solver": solver,
            "runs": len(traces_runs), "ratio": d["ratio"], "fd_open": d["fd_open"]}  # fmt: skip
     t0 = time.perf_counter()
@@ -477,6 +478,13 @@ def main() -> None:
         "what time is left",
     )
     ap.add_argument("--logs", help="folder for each fit's solver log (default: none)")
+    ap.add_argument(
+        "--unweighted",
+        action="store_true",
+        help="one noise level for all runs (noise_weights: false): every solver then solves "
+        "the same least squares (with the default per-run weights each solver's second solve "
+        "takes weights from its own first optimum)",
+    )
     ap.add_argument("--md", default="blind.md")
     ap.add_argument("--csv", default="blind.csv")
     args = ap.parse_args()
@@ -516,11 +524,13 @@ def main() -> None:
         f"{len(data[0])} runs per fit (Tab. 3 plan within stroke"
         f"{f', spread subset of {args.runs}' if args.runs else ''}), 2 cycles at 1 kHz, "
         "1 % force noise, 0.01 mm displacement noise, offsets up to ±5 N; start Tab. 1"
+        f"{'; unweighted (noise_weights: false)' if args.unweighted else ''}"
     )
     deadline = time.time() + (args.budget - (time.perf_counter() - started))
     tasks = [
         {"damper": {k: v for k, v in d.items() if k != "sim"}, "free": key, "runs": chosen,
-         "start": base, "deadline": deadline, "solver": solver, "logs": args.logs}
+         "start": base, "deadline": deadline, "solver": solver, "logs": args.logs,
+         "noise_weights": not args.unweighted}
         for key in args.free_keys for d, chosen in zip(family, data, strict=True)
         for solver in args.solvers
     ]  # fmt: skip

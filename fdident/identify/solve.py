@@ -327,6 +327,10 @@ def _repinned(problem: ShootingProblem, say, solve_once, theta0=None):
         else:
             moved = float(np.max(np.abs(w0[pinned] - pinned_at)))
             if moved < REPIN_TOLERANCE:
+                # Settled. The result is the fit simulated from its own periodic start (w0),
+                # as the trust region returns it, so the three solvers report one cost.
+                cost = 0.5 * float(np.sum(w0[problem.index_e] ** 2))
+                solved = _Solved(w0, solved.status, solved.success, 0, cost)
                 break
             if attempt > MAX_REPINNING:
                 assert solved is not None  # attempt 0 solved
