@@ -15,5 +15,6 @@ acceptable_tol: 1.0e-5
 acceptable_iter: 3
 noise_weights: true       # weight each run by its noise estimated from the data (fdident.identify.weights)
 mu_strategy: monotone
+ipopt_options: {}         # further IPOPT options as they are, e.g. {nlp_scaling_method: none}
 threads: 2
 model_options: {}         # e.g. {variant: conventional}

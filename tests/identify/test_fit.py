@@ -318,6 +318,10 @@ def test_unknown_solver_or_hessian_is_refused():
     with pytest.raises(ConfigError, match="hessian"):
         FitSettings(hessian="exact").validate()
     FitSettings(solver="ipopt", hessian="limited-memory").validate()
+    with pytest.raises(ConfigError, match="ipopt_options"):
+        FitSettings(ipopt_options={"bound_push": [1e-8]}).validate()
+    with pytest.raises(ConfigError, match="ipopt_options"):
+        FitSettings(ipopt_options="bound_push").validate()
 
 
 def test_example_fit_start_is_the_generating_set_with_the_demo_parameters_30_percent_off():

@@ -163,3 +163,14 @@ def test_blind_damper_reaches_the_trust_region_optimum_from_tab1():
     assert result.success, result.status
     # Converged means the full step promises < 1e-6 of the cost: at most that far above.
     assert result.final_cost <= reference.final_cost * (1 + 1e-5)
+
+
+def test_ipopt_options_reach_ipopt(small_traces, fd_truth):
+    """``ipopt_options`` are handed to IPOPT as they are and override the settings' own."""
+    start = off_start(fd_truth, FREE)
+    settings = FitSettings(solver="ipopt", noise_weights=False, ipopt_options={"max_iter": 1})
+    result = fit(small_traces, start, FREE, settings)
+    assert settings.max_iter == 150
+    assert not result.success
+    assert result.status.startswith("Maximum_Iterations_Exceeded"), result.status
+    assert result.iterations == 1
