@@ -152,13 +152,15 @@ FREE12 = ["g_PVR", "p_PVR_crack", "A_PVO", "g_PVC", "p_PVC_crack", "A_BVO", "g_B
 @pytest.mark.slow
 def test_blind_damper_reaches_the_trust_region_optimum_from_tab1():
     """From Tab. 1 (the truth is 0.5-2x away in every valve and FD parameter), 12 free, k_a
-    and p_max held at Tab. 1. Measured (12 runs): trust region 1849.8965, gauss-newton
-    1849.8964 in 10 accepted points; ``solver: ipopt`` ends 'Solved To Acceptable Level' at
-    1856.71 (149 iterations), in another basin of F_0a, and fails this test."""
+    and p_max held at Tab. 1, one least squares for both (unweighted, as in
+    ``bench_blind.py --unweighted``). Measured (12 runs, benchmarks/results/blind_solvers.md):
+    trust region 1522.21, gauss-newton 1522.21; ``solver: ipopt`` ended 'Solved To
+    Acceptable Level' 0.37 % higher before, in another basin of F_0a, and fails this test."""
     base, truth, runs, reading = blind_damper_0()
     assert np.mean([abs(math.log(base[k] / truth[k])) for k in FREE12]) > 0.2
-    reference = fit(runs, base, FREE12, FitSettings(model_options=reading))
-    result = fit(runs, base, FREE12, FitSettings(solver="gauss-newton", model_options=reading))
+    settings = {"model_options": reading, "noise_weights": False}
+    reference = fit(runs, base, FREE12, FitSettings(**settings))
+    result = fit(runs, base, FREE12, FitSettings(solver="gauss-newton", **settings))
     assert reference.success, reference.status
     assert result.success, result.status
     # Converged means the full step promises < 1e-6 of the cost: at most that far above.
