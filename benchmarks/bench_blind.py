@@ -184,15 +184,16 @@ def fit_task(task: dict) -> dict | None:
     if reading not in _SIMULATORS:
         _SIMULATORS[reading] = Simulator({"accumulator_reference": reading})
     d["sim"] = _SIMULATORS[reading]
-    return run_one(
-        d, task["free"], task["runs"], task["start"], task.get("solver", DEFAULT), task.get("logs")
-    )
+    return run_one(d, task["free"], task["runs"], task["start"], task.get("solver", DEFAULT),
+                   task.get("logs"), task.get("noise_weights", True))  # fmt: skip
 
 
 def run_one(d: dict, free_key: str, traces_runs, start: ParameterSet,
-            solver: str = "trust-region", logs: str | None = None) -> dict:  # fmt: skip
+            solver: str = "trust-region", logs: str | None = None,
+            noise_weights: bool = True) -> dict:  # fmt: skip
     free = FREE_SETS[free_key]
-    settings = FitSettings(solver=solver, model_options={"accumulator_reference": d["reading"]})
+    settings = FitSettings(solver=solver, model_options={"accumulator_reference": d["reading"]},
+                           noise_weights=noise_weights)  # fmt: skip
     row = {"damper": d["index"], "reading": d["reading"], "free": free_key, "solver": solver,
            "runs": len(traces_runs), "ratio": d["ratio"], "fd_open": d["fd_open"]}  # fmt: skip
     t0 = time.perf_counter()
@@ -353,7 +354,9 @@ def write_outputs(rows, family, args, header_extra: str, started: float) -> str:
         "# Blind fits of unseen synthetic dampers (benchmarks/bench_blind.py)",
         "",
         f"Synthetic data (fdident.synth, not measured): {args.n} dampers drawn with seed "
-        f"{args.seed} around Tab. 1; {header_extra}. Date {dt.datetime.now():%Y-%m-%d %H:%M}; "
+        f"{args.seed} around Tab. 1"
+        f"{f' (fitted: dampers {args.dampers})' if args.dampers else ''}; {header_extra}. "
+        f"Date {dt.datetime.now():%Y-%m-%d %H:%M}; "
         f"machine {platform.node() or '?'} ({platform.processor() or platform.machine()}, "
         f"{os.cpu_count()} cores, Python {platform.python_version()}); total wall time so far "
         f"{time.perf_counter() - started:.0f} s.",
@@ -401,7 +404,7 @@ def write_outputs(rows, family, args, header_extra: str, started: float) -> str:
     lines += ["", "## Overall", ""]
     for key in args.free_keys:
         for solver in args.solvers:
-            lines.append(f"- {summary(rows, key, args.n, solver)}")
+            lines.append(f"- {summary(rows, key, len(family), solver)}")
     skipped = [(d["index"], k, solver) for k in args.free_keys for d in family
                for solver in args.solvers
                if not any(r["damper"] == d["index"] and r["free"] == k
@@ -455,6 +458,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=10, help="dampers (default 10)")
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--runs", type=int, default=0, help="fit an evenly spread subset (0 = all)")
+    ap.add_argument("--dampers", help="fit only these dampers of the family (e.g. 1,5,7)")
     ap.add_argument("--free", choices=["14", "12", "both"], default="both")
     ap.add_argument("--budget", type=float, default=math.inf,
                     help="start no new fit after this many seconds")  # fmt: skip
@@ -474,6 +478,13 @@ def main() -> None:
         "what time is left",
     )
     ap.add_argument("--logs", help="folder for each fit's solver log (default: none)")
+    ap.add_argument(
+        "--unweighted",
+        action="store_true",
+        help="one noise level for all runs (noise_weights: false): every solver then solves "
+        "the same least squares (with the default per-run weights each solver's second solve "
+        "takes weights from its own first optimum)",
+    )
     ap.add_argument("--md", default="blind.md")
     ap.add_argument("--csv", default="blind.csv")
     args = ap.parse_args()
@@ -487,6 +498,9 @@ def main() -> None:
     base = load_parameters(TAB1)
     plan = load_plan(PLAN)
     family = draw_family(base, args.n, args.seed)
+    if args.dampers:
+        chosen_dampers = {int(i) for i in args.dampers.split(",")}
+        family = [d for d in family if d["index"] in chosen_dampers]
     data = []
     for d in family:
         t0 = time.perf_counter()
@@ -510,11 +524,13 @@ def main() -> None:
         f"{len(data[0])} runs per fit (Tab. 3 plan within stroke"
         f"{f', spread subset of {args.runs}' if args.runs else ''}), 2 cycles at 1 kHz, "
         "1 % force noise, 0.01 mm displacement noise, offsets up to ±5 N; start Tab. 1"
+        f"{'; unweighted (noise_weights: false)' if args.unweighted else ''}"
     )
     deadline = time.time() + (args.budget - (time.perf_counter() - started))
     tasks = [
         {"damper": {k: v for k, v in d.items() if k != "sim"}, "free": key, "runs": chosen,
-         "start": base, "deadline": deadline, "solver": solver, "logs": args.logs}
+         "start": base, "deadline": deadline, "solver": solver, "logs": args.logs,
+         "noise_weights": not args.unweighted}
         for key in args.free_keys for d, chosen in zip(family, data, strict=True)
         for solver in args.solvers
     ]  # fmt: skip
