@@ -262,10 +262,11 @@ def main() -> None:
         return ["heatmap", str(data), "--params", str(CONFIGS / "paper_fig9_fit.yaml"),
                 "--out", str(out)]  # fmt: skip
 
-    def fit(out):
+    def fit(out, tree):
+        # each tree's own fit.yaml: an older tree refuses settings it does not know
         return ["fit", str(data), "--params", str(CONFIGS / "example_fit_start.yaml"),
-                "--free", FREE, "--config", str(CONFIGS / "fit.yaml"), "--out", str(out),
-                "--quiet"]  # fmt: skip
+                "--free", FREE, "--config", str(tree / "configs" / "fit.yaml"), "--out",
+                str(out), "--quiet"]  # fmt: skip
 
     results, profiles = {}, {}
     for label, tree in trees.items():
@@ -276,11 +277,11 @@ def main() -> None:
             "heatmap": best(tree, heatmap(out / "heatmap"), args.repeats),
         }
         if not args.no_fit:
-            r["fit"] = run(tree, fit(out / "fit"))
+            r["fit"] = run(tree, fit(out / "fit", tree))
         results[label] = r
         print(label, json.dumps(r), flush=True)
         for command, argv in (("heatmap", heatmap(out / "heatmap_profiled")),
-                              ("fit", fit(out / "fit_profiled"))):  # fmt: skip
+                              ("fit", fit(out / "fit_profiled", tree))):  # fmt: skip
             if args.no_profile or (command == "fit" and args.no_fit):
                 continue
             path = str(work / f"{label}_{command}.prof")
