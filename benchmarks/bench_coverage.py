@@ -27,7 +27,12 @@ Fits: from each free parameter 30 % off the truth (alternately up and down):
 - ``after``: the default fit (per-run noise weights) with every interval it reports
   (``FitResult.intervals``: method -> parameter -> (low, high));
 - ``--bootstrap B``: B run-resampled refits of the default fit (``fdident.identify.bootstrap``),
-  percentile intervals.
+  percentile intervals;
+- ``--profile``: profile-likelihood intervals of the default fit (``fdident profile``, every
+  free parameter; about 4 minutes a damper).
+
+Diagnostics (the fits' settings): ``--elements N`` Radau elements per sample, ``--cutoff``
+the input conditioning (``auto``, a cutoff in Hz, 0 for none).
 
 Per method: coverage (share of the 95 % intervals holding the truth, over dampers ×
 parameters) and the median width relative to the ``before`` Wald interval of the same
@@ -107,7 +112,7 @@ def coverage_task(task: dict) -> dict:
     start = off_start(truth, FREE)
     row = {"damper": task["index"], "intervals": {}, "values": {}, "walls": {}, "notes": []}
     t1 = time.perf_counter()
-    before = fit(traces, start, FREE, FitSettings(noise_weights=False))
+    before = fit(traces, start, FREE, FitSettings(noise_weights=False, **task["settings"]))
     row["walls"]["before"] = time.perf_counter() - t1
     row["success_before"] = bool(before.success)
     row["intervals"]["wald (before)"] = dict(before.intervals["wald"])  # today's interval
@@ -120,7 +125,7 @@ def coverage_task(task: dict) -> dict:
     row["ratio_before"] = float(before.adequacy.ratio)
     if task["after"]:
         t1 = time.perf_counter()
-        after = fit(traces, start, FREE)
+        after = fit(traces, start, FREE, FitSettings(**task["settings"]))
         row["walls"]["after"] = time.perf_counter() - t1
         row["success_after"] = bool(after.success)
         row["adequate_after"] = bool(after.adequacy.adequate)
@@ -141,6 +146,18 @@ def coverage_task(task: dict) -> dict:
             row["intervals"]["bootstrap (runs)"] = boot.percentile_intervals()
             row["values"]["bootstrap (runs)"] = values
             row["notes"].append(f"bootstrap {boot.converged}/{boot.replicates} converged")
+        if task["profile"]:
+            from fdident.identify.profile import profile_likelihood
+
+            t1 = time.perf_counter()
+            ends = {}
+            for profile in profile_likelihood(traces, after, FREE):
+                low, high = profile.interval()
+                ends[profile.name] = (-math.inf if low is None else low,
+                                      math.inf if high is None else high)  # fmt: skip
+            row["walls"]["profile"] = time.perf_counter() - t1
+            row["intervals"]["profile"] = ends
+            row["values"]["profile"] = values
     row["truth"] = {k: truth[k] for k in FREE}
     row["wall"] = time.perf_counter() - t0
     return row
@@ -278,16 +295,23 @@ def main() -> None:
     ap.add_argument("--bootstrap", type=int, default=0, help="run-resampled refits per damper")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--scheduler", help="local (Dask LocalCluster) or tcp://host:port")
+    ap.add_argument("--cutoff", help="the fits' input_cutoff (auto, Hz or 0)")
+    ap.add_argument("--profile", action="store_true", help="profile-likelihood intervals too")
+    ap.add_argument("--elements", type=int, default=2, help="fit's Radau elements per sample")
     ap.add_argument("--md", default="coverage.md")
     ap.add_argument("--csv", default="coverage.csv")
     args = ap.parse_args()
+    settings = {"elements_per_sample": args.elements}
+    if args.cutoff is not None:
+        settings["input_cutoff"] = args.cutoff if args.cutoff == "auto" else float(args.cutoff)
     started = time.perf_counter()
     base = load_parameters(TRUTH)
     plan = TestPlan.grid(*PLANS[args.plan], name=args.plan)
     tasks = [
         {"index": i, "truth": perturbed(base, FREE, seed=args.seed + i, factor=1.3), "plan": plan,
          "smoothing": args.smoothing, "xnoise": args.xnoise, "seed": args.seed + i,
-         "after": not args.before_only, "bootstrap": args.bootstrap}
+         "after": not args.before_only, "bootstrap": args.bootstrap, "profile": args.profile,
+         "settings": settings}
         for i in range(args.n)
     ]  # fmt: skip
     finished: dict[int, dict] = {}

@@ -130,13 +130,14 @@ def test_effective_noise_finds_each_runs_force_and_displacement_noise(fd_truth):
     assert np.sum(counts * noise.weights**2) / counts.sum() == pytest.approx(1.0)
 
 
-def family_data(truth, seed):
-    """Nine runs of a damper generated with smoothing 0.05 MPa (the fit's: 0.001), per-run
-    force noise 0.3-3 % of the peak, 5 µm displacement noise, offsets within ±5 N: the data
-    of benchmarks/bench_coverage.py (its dampers 0 and 1 for seeds 2026 and 2027)."""
+def family_data(truth, seed, smoothing=0.05):
+    """Nine runs of a damper generated with smoothing 0.05 MPa (the fit's: 0.001; pass
+    0.001 for data of the fit's own model), per-run force noise 0.3-3 % of the peak, 5 µm
+    displacement noise, offsets within ±5 N: the data of benchmarks/bench_coverage.py (the
+    damper of seed ``seed``)."""
     plan = TestPlan.grid([2.0, 6.0, 12.0], [0.05, 0.15, 0.5], name="family")
     clean, _ = synthesize(truth, plan, noise=0.0, displacement_noise=0.0, cycles=2, seed=seed,
-                          simulator=Simulator({"smoothing": 0.05}))  # fmt: skip
+                          simulator=Simulator({"smoothing": smoothing}))  # fmt: skip
     rng = np.random.default_rng(10_000 + seed)
     runs = []
     for run in clean:
@@ -196,3 +197,34 @@ def test_jackknife_floor_dominates_both_covariances_in_every_direction():
         assert u @ both @ u >= max(u @ first @ u, u @ second @ u) - 1e-9
     assert np.allclose(dominating(first, first + second), first + second)
     assert np.allclose(dominating(first + second, second), first + second)
+
+
+@pytest.mark.slow
+def test_default_intervals_of_adequate_fits_hold_the_truth_where_todays_wald_does_not(fd_truth):
+    """Two dampers of the fit's own model (dampers 1 and 4 of benchmarks/bench_coverage.py
+    --seed 4000 --smoothing 0.001, picked because today's Wald interval misses there; the
+    family's rates are in README "Uncertainty"), per-run noise varying 10×, 5 µm displacement
+    noise, fitted from 30 % off. The fits are adequate, so ci95 holds the statistical
+    default (jackknife-floor). Measured: today's Wald (unweighted) held 6 of 12, the weighted
+    Wald 11 of 12, the default 12 of 12 at a median 1.08× today's width."""
+    held = {"today": 0, "weighted wald": 0, "default": 0}
+    widths = []
+    for seed in (4001, 4004):
+        truth = perturbed(fd_truth, FAMILY_FREE, seed=seed, factor=1.3)
+        traces = family_data(truth, seed, smoothing=0.001)
+        start = truth.replace(**{k: truth[k] * (1.3 if i % 2 else 0.7)
+                                 for i, k in enumerate(FAMILY_FREE)})  # fmt: skip
+        before = fit(traces, start, FAMILY_FREE, FitSettings(noise_weights=False))
+        after = fit(traces, start, FAMILY_FREE)
+        assert before.success and after.success
+        assert after.adequacy.adequate and after.interval_method == "jackknife-floor"
+        for k in FAMILY_FREE:
+            for name, (low, high) in (("today", before.intervals["wald"][k]),
+                                      ("weighted wald", after.intervals["wald"][k]),
+                                      ("default", after.ci95[k])):  # fmt: skip
+                held[name] += low <= truth[k] <= high
+            low, high = before.intervals["wald"][k]
+            widths.append((after.ci95[k][1] - after.ci95[k][0]) / (high - low))
+    assert held["today"] <= 8, held
+    assert held["default"] >= 11, held
+    assert np.median(widths) <= 3.0, widths
