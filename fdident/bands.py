@@ -111,6 +111,16 @@ class ParameterUncertainty:
         return f"95 % band: {self.method} covariance, {how}, t({self.dof})"
 
 
+def command_uncertainty(args):
+    """``read_uncertainty`` for a command's ``--params``, ``--band-method`` and ``--group``:
+    a band covers one parameter set, so with ``--group`` there is none (the file is still
+    read, so a bad ``--band-method`` is refused either way)."""
+    uncertainty, note = read_uncertainty(args.params, args.band_method)
+    if getattr(args, "group", None):
+        return None, "no band: the band covers one parameter set"
+    return uncertainty, note
+
+
 def read_uncertainty(path: str | Path, method: str | None = None):
     """The :class:`ParameterUncertainty` of a fitted.yaml and ``None``, or ``None`` and the
     reason there is none (a parameter file without a recorded covariance).

@@ -120,12 +120,10 @@ def run(args: argparse.Namespace) -> int:
     )
     bands, band_note = None, None
     if args.band:
-        from fdident.bands import read_uncertainty
+        from fdident.bands import command_uncertainty
         from fdident.ride.bands import study_bands
 
-        uncertainty, band_note = read_uncertainty(args.params, args.band_method)
-        if args.group:
-            uncertainty, band_note = None, "no band: the band covers one parameter set"
+        uncertainty, band_note = command_uncertainty(args)
         if uncertainty is not None:
             say(f"band: {args.band} propagation of the {uncertainty.method} covariance")
             bands = study_bands(params, uncertainty, settings, quarter_car,

@@ -66,11 +66,9 @@ def run(args) -> int:
     band, band_note = None, None
     if args.band:
         from fdident.analysis.prediction import plan_bands
-        from fdident.bands import read_uncertainty
+        from fdident.bands import command_uncertainty
 
-        uncertainty, band_note = read_uncertainty(args.params, args.band_method)
-        if args.group:
-            uncertainty, band_note = None, "no band: the band covers one parameter set"
+        uncertainty, band_note = command_uncertainty(args)
         if uncertainty is not None:
             band, band_note = plan_bands(simulator, params, plan, uncertainty,
                                          propagation=args.band)  # fmt: skip
