@@ -106,6 +106,22 @@ def free_names(text: str) -> list[str]:
     return check_free([name.strip() for name in text.split(",") if name.strip()])
 
 
+def add_band_arguments(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--band`` (delta | sampled | replicates: how the fitted.yaml's parameter covariance is
+    carried to the outputs, :mod:`fdident.bands`) and ``--band-method``; ``what`` says what
+    gets a band."""
+    parser.add_argument(
+        "--band", choices=("delta", "sampled", "replicates"), default=None,
+        help=f"also the 95 %% band of {what} from the fitted.yaml's parameter covariance "
+        "(fdident.bands: delta method, sampled parameter sets, or the bootstrap replicates "
+        "beside the fitted.yaml; delta costs 2n+1 simulations for n free parameters)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--band-method", default=None, metavar="METHOD",
+        help="interval method of the band (default: the one in the fit's ci95)",
+    )  # fmt: skip
+
+
 def add_parallel_arguments(parser: argparse.ArgumentParser, what: str = "cases",
                            workers: int = 2) -> None:  # fmt: skip
     """The ``--workers`` and ``--scheduler`` flags (see :mod:`fdident.parallel`); check the

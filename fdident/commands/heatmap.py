@@ -22,6 +22,7 @@ import argparse
 from pathlib import Path
 
 from fdident.commands.common import (
+    add_band_arguments,
     add_input_cutoff_argument,
     add_model_arguments,
     measured_run_simulator,
@@ -71,16 +72,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default="robust",
         help="how measured and simulated peaks are read for Eq. 24 (default robust)",
     )
-    parser.add_argument(
-        "--band", choices=("delta", "sampled", "replicates"), default=None,
-        help="also the 95 %% prediction band of the model's peaks and loops from the fit's "
-        "parameter covariance (fdident.bands: delta method, sampled parameter sets, or the "
-        "bootstrap replicates beside FITTED.yaml); 2n+1 simulations of every run for delta",
-    )  # fmt: skip
-    parser.add_argument(
-        "--band-method", default=None, metavar="METHOD",
-        help="interval method of the band (default: the one in the fit's ci95)",
-    )  # fmt: skip
+    add_band_arguments(parser, "the model's peaks and loops")
     parser.set_defaults(run=run)
     return parser
 

@@ -5,7 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from fdident.commands.common import add_option_argument, add_parallel_arguments
+from fdident.commands.common import (
+    add_band_arguments,
+    add_option_argument,
+    add_parallel_arguments,
+)
 from fdident.errors import ConfigError
 from fdident.outputs import progress_printer, staged_output
 from fdident.parallel import parse_scheduler
@@ -46,16 +50,7 @@ def add_parser(subparsers) -> None:
         parser, " (not variant: both dampers are driven); overrides model_options of --config"
     )
     add_parallel_arguments(parser, "road cases")
-    parser.add_argument(
-        "--band", choices=("delta", "sampled", "replicates"), default=None,
-        help="also the 95 %% band of every Fig. 16 number from the fitted.yaml's parameter "
-        "covariance (fdident.ride.bands; delta: 2n+1 studies for n free parameters): bands.csv",
-    )  # fmt: skip
-    parser.add_argument(
-        "--band-method",
-        metavar="METHOD",
-        help="interval method of the band (default: the fit's ci95)",
-    )
+    add_band_arguments(parser, "every Fig. 16 number (bands.csv)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
     parser.set_defaults(run=run)

@@ -5,7 +5,11 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from fdident.commands.common import add_model_arguments, simulator_from_args
+from fdident.commands.common import (
+    add_band_arguments,
+    add_model_arguments,
+    simulator_from_args,
+)
 from fdident.outputs import progress_printer, staged_output
 from fdident.parameter_groups import GROUP_HELP
 
@@ -31,16 +35,7 @@ def add_parser(subparsers) -> None:
     )
     parser.add_argument("--out", required=True, type=Path, help="output folder")
     add_model_arguments(parser)
-    parser.add_argument(
-        "--band", choices=("delta", "sampled", "replicates"), default=None,
-        help="also the 95 %% band of every peak (peaks.csv, falloff.png) from a fitted.yaml's "
-        "parameter covariance (fdident.bands; delta: 2n+1 plans for n free parameters)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--band-method",
-        metavar="METHOD",
-        help="interval method of the band (default: the fit's ci95)",
-    )
+    add_band_arguments(parser, "every peak (peaks.csv, falloff.png)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
     parser.set_defaults(run=run)
