@@ -178,45 +178,51 @@ static inline double element_sum_sq(const Element *el, const double *a) {
   return s;
 }
 
-/* Dense LU with partial pivoting of the column-major NS x NS matrix A (in place). 0 if
+/* Dense LU with partial pivoting of the column-major n x n matrix A (in place); 0 if
  * singular. */
-static inline int lu_factor(double *A, int *piv) {
-  for (int k = 0; k < NS; ++k) {
+static inline int lu_factor_n(double *A, int *piv, int n) {
+  for (int k = 0; k < n; ++k) {
     int r = k;
-    double big = fabs(A[k + NS * k]);
-    for (int i = k + 1; i < NS; ++i)
-      if (fabs(A[i + NS * k]) > big) big = fabs(A[i + NS * k]), r = i;
+    double big = fabs(A[k + n * k]);
+    for (int i = k + 1; i < n; ++i)
+      if (fabs(A[i + n * k]) > big) big = fabs(A[i + n * k]), r = i;
     if (!(big > 0.0)) return 0;
     piv[k] = r;
     if (r != k)
-      for (int j = 0; j < NS; ++j) {
-        double t = A[k + NS * j];
-        A[k + NS * j] = A[r + NS * j];
-        A[r + NS * j] = t;
+      for (int j = 0; j < n; ++j) {
+        double t = A[k + n * j];
+        A[k + n * j] = A[r + n * j];
+        A[r + n * j] = t;
       }
-    for (int i = k + 1; i < NS; ++i) A[i + NS * k] /= A[k + NS * k];
-    for (int j = k + 1; j < NS; ++j) {
-      double a = A[k + NS * j];
+    for (int i = k + 1; i < n; ++i) A[i + n * k] /= A[k + n * k];
+    for (int j = k + 1; j < n; ++j) {
+      double a = A[k + n * j];
       if (a != 0.0)
-        for (int i = k + 1; i < NS; ++i) A[i + NS * j] -= A[i + NS * k] * a;
+        for (int i = k + 1; i < n; ++i) A[i + n * j] -= A[i + n * k] * a;
     }
   }
   return 1;
 }
 
-/* Solve A x = b in place for one right-hand side, A from lu_factor. */
-static inline void lu_solve(const double *A, const int *piv, double *b) {
-  for (int k = 0; k < NS; ++k) {
+/* Solve A x = b in place for one right-hand side, A from lu_factor_n. */
+static inline void lu_solve_n(const double *A, const int *piv, double *b, int n) {
+  for (int k = 0; k < n; ++k) {
     double t = b[k];
     b[k] = b[piv[k]];
     b[piv[k]] = t;
   }
-  for (int j = 0; j < NS; ++j)
-    for (int i = j + 1; i < NS; ++i) b[i] -= A[i + NS * j] * b[j];
-  for (int j = NS - 1; j >= 0; --j) {
-    b[j] /= A[j + NS * j];
-    for (int i = 0; i < j; ++i) b[i] -= A[i + NS * j] * b[j];
+  for (int j = 0; j < n; ++j)
+    for (int i = j + 1; i < n; ++i) b[i] -= A[i + n * j] * b[j];
+  for (int j = n - 1; j >= 0; --j) {
+    b[j] /= A[j + n * j];
+    for (int i = 0; i < j; ++i) b[i] -= A[i + n * j] * b[j];
   }
+}
+
+/* The same for the NS x NS stage Jacobian. */
+static inline int lu_factor(double *A, int *piv) { return lu_factor_n(A, piv, NS); }
+static inline void lu_solve(const double *A, const int *piv, double *b) {
+  lu_solve_n(A, piv, b, NS);
 }
 
 /* Simplified Newton with the held LU factors. Returns the norm if converged, else INFINITY
@@ -306,46 +312,6 @@ static inline double solve_element(Element *el, double *X, const double *xin, do
 
 #if NSTAGES == 3
 #define MAX_TRANSFORMED 7
-/* Dense LU with partial pivoting of the column-major n x n matrix A (in place); 0 if
- * singular. */
-static inline int lu_factor_n(double *A, int *piv, int n) {
-  for (int k = 0; k < n; ++k) {
-    int r = k;
-    double big = fabs(A[k + n * k]);
-    for (int i = k + 1; i < n; ++i)
-      if (fabs(A[i + n * k]) > big) big = fabs(A[i + n * k]), r = i;
-    if (!(big > 0.0)) return 0;
-    piv[k] = r;
-    if (r != k)
-      for (int j = 0; j < n; ++j) {
-        double t = A[k + n * j];
-        A[k + n * j] = A[r + n * j];
-        A[r + n * j] = t;
-      }
-    for (int i = k + 1; i < n; ++i) A[i + n * k] /= A[k + n * k];
-    for (int j = k + 1; j < n; ++j) {
-      double a = A[k + n * j];
-      if (a != 0.0)
-        for (int i = k + 1; i < n; ++i) A[i + n * j] -= A[i + n * k] * a;
-    }
-  }
-  return 1;
-}
-
-static inline void lu_solve_n(const double *A, const int *piv, double *b, int n) {
-  for (int k = 0; k < n; ++k) {
-    double t = b[k];
-    b[k] = b[piv[k]];
-    b[piv[k]] = t;
-  }
-  for (int j = 0; j < n; ++j)
-    for (int i = j + 1; i < n; ++i) b[i] -= A[i + n * j] * b[j];
-  for (int j = n - 1; j >= 0; --j) {
-    b[j] /= A[j + n * j];
-    for (int i = 0; i < j; ++i) b[i] -= A[i + n * j] * b[j];
-  }
-}
-
 /* Simplified Newton on the stages with the Jacobian I - h A (x) J, J = el->jac at x_in (the
  * model's M^-1 dF/dy there: dG/dX at X = x_in), in RADAU5's transformed form (Hairer & Wanner IV.8): with A^-1 = T L T^-1, L
  * block diagonal, one real NX x NX system (L11/h I - J) and one complex one, solved as the
