@@ -49,6 +49,7 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime as dt
+import json
 import math
 import os
 import platform
@@ -59,6 +60,7 @@ from pathlib import Path
 import numpy as np
 
 from fdident.identify import FitSettings, fit
+from fdident.identify.uncertainty import covariance_methods, t_quantile
 from fdident.parallel import parse_scheduler, run_tasks
 from fdident.parameters import load_parameters
 from fdident.plan import TestPlan
@@ -137,6 +139,8 @@ def coverage_task(task: dict) -> dict:
         row["intervals"]["default (ci95)"] = dict(after.ci95)
         row["values"]["default (ci95)"] = values
         row["default_method"] = after.interval_method
+        if task.get("save"):
+            save_fit(Path(task["save"]), task["index"], after, truth)
         if task["bootstrap"]:
             from fdident.identify.bootstrap import bootstrap
 
@@ -160,7 +164,126 @@ def coverage_task(task: dict) -> dict:
             row["values"]["profile"] = values
     row["truth"] = {k: truth[k] for k in FREE}
     row["wall"] = time.perf_counter() - t0
+    row["load"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     return row
+
+
+def save_fit(folder: Path, index: int, result, truth) -> None:
+    """What the interval methods need of the default fit (``--save``): the arrays
+    (:class:`fdident.identify.misfit.FitArrays`), (J_PᵀWJ_P)⁺, s², the undetermined
+    parameters and the scaled-to-physical conversion."""
+    folder.mkdir(parents=True, exist_ok=True)
+    u = result.uncertainty
+    inverse = u.methods["wald"].covariance_theta / u.residual_variance
+    undetermined = np.array([k in u.undetermined for k in result.free])
+    values = np.array([result.parameters[k] for k in result.free])
+    coordinates = result.covariances["wald"]["coordinates"]
+    logs = np.array([coordinates[k] == "log" for k in result.free])
+    se = u.methods["wald"].std_error_theta
+    # dp/dθ: the value for a log-scaled θ, else the affine scale (SE [SI] / SE [θ])
+    errors = result.interval_std_error["wald"]
+    parts = enumerate(zip(result.free, values, logs, strict=True))
+    slope = np.array([v if lg else errors[k] / se[i] for i, (k, v, lg) in parts])
+    u.arrays.save(folder / f"damper_{index:02d}.npz", inverse=np.nan_to_num(inverse),
+                  s2=u.residual_variance, dof=u.dof, undetermined=undetermined, values=values,
+                  slope=slope, logs=logs, free=np.array(result.free),
+                  truth=np.array([truth[k] for k in result.free]))  # fmt: skip
+
+
+def physical_intervals(cov, saved: dict) -> dict[str, tuple[float, float]]:
+    """95 % intervals [SI] of one covariance, as FitResult gives them (symmetric in θ)."""
+    t = t_quantile(cov.dof)
+    out = {}
+    for i, k in enumerate(saved["free"]):
+        se = float(cov.std_error_theta[i]) if np.isfinite(cov.covariance_theta[i, i]) else math.nan
+        value = float(saved["values"][i])
+        if saved["logs"][i]:
+            spread = math.exp(min(t * se, 700.0)) if math.isfinite(se) else math.inf
+            out[str(k)] = (value / spread, value * spread)
+        else:
+            half = t * float(saved["slope"][i]) * se
+            out[str(k)] = (value - half, value + half)
+    return out
+
+
+def candidates(arrays, saved: dict) -> dict:
+    """Variants of the model-form intervals (``--candidates``): the envelope's bins per
+    cycle K and significance z, the factor c on the bound, a sign per sample, the
+    combination with the standard error, and the statistical part (Wald or the run
+    jackknife floored by Wald)."""
+    from fdident.identify import misfit
+    from fdident.identify.uncertainty import Covariance
+
+    inverse, s2, dof = saved["inverse"], float(saved["s2"]), int(saved["dof"])
+    wald = s2 * inverse
+    t = t_quantile(dof)
+    out = {}
+    methods, _ = covariance_methods(arrays, s2, dof, inverse, saved["undetermined"])
+    floor = methods.get("jackknife-floor")
+    for per_cycle in (8, 16, 32, 64):
+        for significance in (0.0, 2.0):
+            envelope = misfit.systematic_envelope(arrays, per_cycle, significance)
+            bound = misfit.bias_bound(arrays, inverse, envelope)
+            for c in (1.0, 1.25, 1.5, 2.0):
+                label = f"bias K={per_cycle} z={significance:g} wald+{c:g}x"
+                out[label] = Covariance(label, misfit.widened(wald, c * bound, t), dof)
+            if floor is not None:
+                cov = np.nan_to_num(floor.covariance_theta)
+                label = f"bias K={per_cycle} z={significance:g} floor+1x"
+                out[label] = Covariance(label, misfit.widened(cov, bound, t), dof)
+                label = f"bias K={per_cycle} z={significance:g} floor quadrature"
+                out[label] = Covariance(label, misfit.widened(cov, bound, t, "quadrature"),
+                                        dof)  # fmt: skip
+            bound = misfit.bias_bound(arrays, inverse, envelope, per_sample=True)
+            for c in (1.0, 1.5):
+                label = f"bias K={per_cycle} z={significance:g} per sample wald+{c:g}x"
+                out[label] = Covariance(label, misfit.widened(wald, c * bound, t), dof)
+    return out
+
+
+def evaluate_saved(folder: Path, with_candidates: bool) -> list[dict]:
+    """The rows of a ``--save`` run with every interval method of the default fit computed
+    again from its saved arrays by today's code (no refit); ``reproduced``: the largest
+    relative difference to the intervals the fit itself reported, over the methods both
+    have."""
+    from types import SimpleNamespace
+
+    from fdident.identify.misfit import FitArrays
+    from fdident.identify.result import choose_method
+
+    rows = []
+    for path in sorted(folder.glob("damper_*.json")):
+        row = json.loads(path.read_text())
+        if not path.with_suffix(".npz").exists():
+            continue
+        arrays, saved = FitArrays.load(path.with_suffix(".npz"))
+        methods, _ = covariance_methods(arrays, float(saved["s2"]), int(saved["dof"]),
+                                        saved["inverse"], saved["undetermined"])  # fmt: skip
+        if with_candidates:
+            methods.update(candidates(arrays, saved))
+        values = {str(k): float(v) for k, v in zip(saved["free"], saved["values"], strict=True)}
+        differences: dict[str, float] = {}
+        row["intervals"].pop("default (ci95)", None)
+        for method, cov in methods.items():
+            intervals = physical_intervals(cov, saved)
+            if method in row["intervals"]:
+                old = row["intervals"][method]
+                differences[method] = max((abs(a - b) / max(abs(b), 1e-300) for k in FREE
+                                           for a, b in zip(intervals[k], old[k], strict=True)
+                                           if math.isfinite(b)), default=0.0)  # fmt: skip
+            row["intervals"][method] = intervals
+            row["values"][method] = values
+        chosen = choose_method(SimpleNamespace(adequate=row["adequate_after"]),
+                               row["intervals"], methods)  # fmt: skip
+        row["intervals"]["default (ci95)"] = row["intervals"][chosen]
+        row["values"]["default (ci95)"] = values
+        row["default_method"] = chosen
+        row["reproduced"] = differences
+        for method, difference in differences.items():  # the unweighted fit's: not saved
+            if difference > 1e-9:
+                row["intervals"].pop(f"unweighted {method}", None)
+        rows.append(row)
+    return rows
 
 
 def summarise(rows: list[dict]) -> list[dict]:
@@ -225,6 +348,22 @@ def write_outputs(rows, args, started) -> str:
     OUT.mkdir(parents=True, exist_ok=True)
     summary = summarise(rows)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
+    wall = f"wall {time.perf_counter() - started:.0f} s"
+    if args.evaluate:  # the fits' run: its load as each damper finished, its fits' walls
+        loads = [r["load"] for r in rows if "load" in r]
+        load = float(np.mean(loads)) if loads else math.nan
+        worst: dict[str, float] = {}
+        for r in rows:
+            for method, difference in r["reproduced"].items():
+                worst[method] = max(worst.get(method, 0.0), difference)
+        same = [m for m, d in worst.items() if d <= 1e-9]
+        changed = [m for m, d in worst.items() if d > 1e-9]
+        wall = (f"fits {sum(r['wall'] for r in rows):.0f} s; intervals re-evaluated from the "
+                f"saved fits ({Path(args.evaluate).name}) by today's code: the fits' own "
+                f"intervals reproduced to {max((worst[m] for m in same), default=0.0):.0e} "
+                f"(relative) for {', '.join(same) or 'none'}"
+                + (f"; defined differently since the fits: {', '.join(changed)}"
+                   if changed else ""))  # fmt: skip
     lines = [
         "# Coverage of the 95 % intervals (benchmarks/bench_coverage.py)",
         "",
@@ -235,8 +374,7 @@ def write_outputs(rows, args, started) -> str:
         f"displacement noise {1e6 * args.xnoise:g} µm, offsets ±5 N, generating smoothing "
         f"{args.smoothing:g} MPa (the fit's: 0.001 MPa). Start 30 % off. Free: "
         f"{', '.join(FREE)}. Date {dt.datetime.now():%Y-%m-%d %H:%M}; machine "
-        f"{platform.node() or '?'} ({os.cpu_count()} cores, load {load:.1f}); wall "
-        f"{time.perf_counter() - started:.0f} s.",
+        f"{platform.node() or '?'} ({os.cpu_count()} cores, load {load:.1f}); {wall}.",
         "",
         "| interval method | held / intervals | coverage | median width / Wald (before) "
         "| where Wald covers: held | median width / Wald there |",
@@ -298,6 +436,13 @@ def main() -> None:
     ap.add_argument("--cutoff", help="the fits' input_cutoff (auto, Hz or 0)")
     ap.add_argument("--profile", action="store_true", help="profile-likelihood intervals too")
     ap.add_argument("--elements", type=int, default=2, help="fit's Radau elements per sample")
+    ap.add_argument("--save", help="folder: each default fit's arrays (npz) and row (json)")
+    ap.add_argument("--evaluate", help="folder of --save: the intervals again, no refit")
+    ap.add_argument(
+        "--candidates",
+        action="store_true",
+        help="with --evaluate: variants of the model-form intervals too",
+    )
     ap.add_argument("--md", default="coverage.md")
     ap.add_argument("--csv", default="coverage.csv")
     args = ap.parse_args()
@@ -305,19 +450,31 @@ def main() -> None:
     if args.cutoff is not None:
         settings["input_cutoff"] = args.cutoff if args.cutoff == "auto" else float(args.cutoff)
     started = time.perf_counter()
+    if args.evaluate:
+        folder = Path(args.evaluate)
+        for key, value in json.loads((folder / "settings.json").read_text()).items():
+            if key in ("seed", "plan", "smoothing", "xnoise", "n"):
+                setattr(args, key, value)
+        print(write_outputs(evaluate_saved(folder, args.candidates), args, started))
+        return
+    if args.save:
+        Path(args.save).mkdir(parents=True, exist_ok=True)
+        (Path(args.save) / "settings.json").write_text(json.dumps(vars(args), indent=1))
     base = load_parameters(TRUTH)
     plan = TestPlan.grid(*PLANS[args.plan], name=args.plan)
     tasks = [
         {"index": i, "truth": perturbed(base, FREE, seed=args.seed + i, factor=1.3), "plan": plan,
          "smoothing": args.smoothing, "xnoise": args.xnoise, "seed": args.seed + i,
          "after": not args.before_only, "bootstrap": args.bootstrap, "profile": args.profile,
-         "settings": settings}
+         "settings": settings, "save": args.save}
         for i in range(args.n)
     ]  # fmt: skip
     finished: dict[int, dict] = {}
 
     def report(done, total, index, row):
         finished[index] = row
+        if args.save:
+            (Path(args.save) / f"damper_{row['damper']:02d}.json").write_text(json.dumps(row))
         z = z_scores([row], "wald (before)")
         print(f"[{done}/{total}] damper {row['damper']}: {row['wall']:.0f} s, Wald |z| max "
               f"{max(abs(v) for v in z):.1f} [{time.perf_counter() - started:.0f} s]",

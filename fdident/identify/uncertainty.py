@@ -22,6 +22,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
+from fdident.identify.misfit import (
+    ABSORBED,
+    FitArrays,
+    bias_bound,
+    local_energy,
+    systematic_envelope,
+    widened,
+)
+
 CORRELATION_WARNING = 0.95
 BOUND_MARGIN = 1e-3  # fraction of the θ range that counts as "at the bound"
 RANK_TOLERANCE = 1e-12  # σ_min / σ_max of the equilibrated Jacobian: numerically singular
@@ -47,6 +56,14 @@ METHODS = {
     "set-membership": "every parameter set whose fit is worse by less than the energy of "
     "the cycle-repeating (systematic) residual, linearised: ½·δθᵀJᵀWJ·δθ <= ½·Σ δ_k², the "
     "bounded-error reading of a model that is right only to within its measured misfit "
+    "(never narrower than Wald)",
+    "bias-bound": "Wald ± the largest shift of each parameter by a model discrepancy within "
+    "the measured systematic envelope: |Δθ_i| <= c·Σ_b |Σ_{t∈b} G_it|·e_b with G = "
+    "(J_PᵀWJ_P)⁻¹J_PᵀW, e_b the cycle-repeating residual's debiased RMS in phase bin b (32 "
+    "a cycle) and c = 1.5 for the part of the discrepancy the parameters absorb, added to "
+    "the t·standard error",
+    "local-set-membership": "set membership with a tolerance per parameter: the "
+    "cycle-repeating residual's energy weighted by where that parameter's row of G lies "
     "(never narrower than Wald)",
     "bootstrap-runs": "percentile interval of refits of the runs resampled with replacement "
     "(fdident fit --bootstrap N)",
@@ -93,6 +110,7 @@ class Uncertainty:
     resolved: bool = True
     undetermined: list[str] = field(default_factory=list)  # with a share in a null direction
     methods: dict[str, Covariance] = field(default_factory=dict)  # every interval method
+    arrays: FitArrays | None = field(default=None, repr=False)  # the methods' inputs
 
 
 def analyse(problem, w: np.ndarray) -> Uncertainty:
@@ -128,15 +146,11 @@ def analyse(problem, w: np.ndarray) -> Uncertainty:
     names = [n for n, u in zip(problem.free, undetermined, strict=True) if u]
     result = Uncertainty(s2, dof, cov_theta, se_theta, corr, se_offsets,
                          resolved=not names, undetermined=names)  # fmt: skip
-    result.methods["wald"] = Covariance("wald", cov_theta, dof)
-    for method, blocks in (("sandwich-cycles", cycle_blocks(problem)),
-                           ("sandwich-runs", problem._residual_runs)):  # fmt: skip
-        cov, groups = sandwich(projected, e, inverse, blocks)
-        cov[undetermined, :] = cov[:, undetermined] = np.nan
-        result.methods[method] = Covariance(method, cov, max(groups - 1, 1))
-    if len(problem.layouts) >= MIN_JACKKNIFE_RUNS:
-        cov, shares = jackknife_with_shares(projected, e, problem._residual_runs)
-        cov[undetermined, :] = cov[:, undetermined] = np.nan
+    arrays = fit_arrays(problem, projected, e)
+    methods, shares = covariance_methods(arrays, s2, dof, inverse, undetermined)
+    result.methods.update(methods)
+    result.arrays = arrays
+    if shares is not None:
         alone = [lay.name for lay, share in zip(problem.layouts, shares, strict=True)
                  if share < JACKKNIFE_SHARE]  # fmt: skip
         if alone:
@@ -146,26 +160,72 @@ def analyse(problem, w: np.ndarray) -> Uncertainty:
                 "direction: the run jackknife there is no small step and its interval is "
                 "not reliable (fdident fit --bootstrap, or more runs)"
             )
-        groups = len(problem.layouts) - 1
-        result.methods["jackknife-runs"] = Covariance("jackknife-runs", cov, groups)
-        floor = dominating(np.nan_to_num(cov), np.nan_to_num(cov_theta))
-        floor[undetermined, :] = floor[:, undetermined] = np.nan
-        result.methods["jackknife-floor"] = Covariance("jackknife-floor", floor, groups)
-    blocks = cycle_blocks(problem)
-    extra, energy = systematic_parts(problem, projected, e)
+    _identifiability(problem, w, result)
+    return result
+
+
+def fit_arrays(problem, projected: np.ndarray, residual: np.ndarray) -> FitArrays:
+    """The arrays every interval method needs (:class:`fdident.identify.misfit.FitArrays`)."""
+    phase = []
+    for run, lay in zip(problem.runs, problem.layouts, strict=True):
+        time = np.asarray(run.time)
+        phase.append((time[lay.residual_samples] - float(time[0])) * run.frequency)
+    runs = np.asarray(problem._residual_runs, dtype=int)
+    return FitArrays(np.asarray(projected), np.asarray(residual, dtype=float), runs,
+                     np.concatenate(phase))  # fmt: skip
+
+
+def covariance_methods(
+    arrays: FitArrays, s2: float, dof: int, inverse: np.ndarray, undetermined: np.ndarray
+) -> tuple[dict[str, Covariance], np.ndarray | None]:
+    """Every interval method's covariance from a fit's arrays (METHODS but the bootstrap),
+    and the run jackknife's information shares (None with fewer than MIN_JACKKNIFE_RUNS runs).
+    ``inverse`` is (J_PᵀWJ_P)⁺ and ``s2`` the residual variance with ``dof`` degrees of
+    freedom."""
+    jac, e = arrays.jac, arrays.residual
+    out: dict[str, Covariance] = {}
+
+    def keep(method, cov, groups):
+        cov = np.array(cov, dtype=float)
+        cov[undetermined, :] = cov[:, undetermined] = np.nan
+        out[method] = Covariance(method, cov, max(int(groups), 1))
+
+    cov_theta = s2 * inverse
+    keep("wald", cov_theta, dof)
+    cov_theta = out["wald"].covariance_theta
+    blocks = arrays.cycle_blocks()
+    for method, groups_of in (("sandwich-cycles", blocks), ("sandwich-runs", arrays.runs)):
+        cov, groups = sandwich(jac, e, inverse, groups_of)
+        keep(method, cov, groups - 1)
+    shares = None
+    n_runs = int(np.unique(arrays.runs).size)
+    if n_runs >= MIN_JACKKNIFE_RUNS:
+        cov, shares = jackknife_with_shares(jac, e, arrays.runs)
+        keep("jackknife-runs", cov, n_runs - 1)
+        cov[undetermined, :] = cov[:, undetermined] = 0.0
+        floor = dominating(cov, np.nan_to_num(cov_theta))
+        keep("jackknife-floor", floor, n_runs - 1)
+    extra, energy = systematic_parts_of(arrays)
+    t = t_quantile(dof)
     # Set membership: every θ whose fit is worse by less than the cycle-repeating residual's
     # energy is consistent with a model error of that size: ½·δθᵀ(JᵀJ)δθ <= ½·E_sys, i.e.
     # a Wald-shaped interval with t²·Cov = E_sys·(JᵀJ)⁻¹.
-    cov = (max(energy, s2 * t_quantile(dof) ** 2) / t_quantile(dof) ** 2) * inverse
-    cov[undetermined, :] = cov[:, undetermined] = np.nan
-    result.methods["set-membership"] = Covariance("set-membership", cov, dof)
-    meat = block_meat(projected, e, blocks) + extra
-    cov = inverse @ meat @ inverse
-    cov[undetermined, :] = cov[:, undetermined] = np.nan
-    dof = result.methods["sandwich-cycles"].dof
-    result.methods["discrepancy"] = Covariance("discrepancy", cov, dof)
-    _identifiability(problem, w, result)
-    return result
+    keep("set-membership", (max(energy, s2 * t**2) / t**2) * inverse, dof)
+    cov = inverse @ (block_meat(jac, e, blocks) + extra) @ inverse
+    keep("discrepancy", cov, out["sandwich-cycles"].dof)
+    envelope = systematic_envelope(arrays)
+    # Bias bound: Wald ± the largest shift of each parameter by a discrepancy within the
+    # measured systematic envelope (fdident.identify.misfit).
+    bound = bias_bound(arrays, inverse, envelope)
+    keep("bias-bound", widened(np.nan_to_num(cov_theta), ABSORBED * bound, t), dof)
+    # Local set membership: each parameter's tolerance the envelope's energy seen through
+    # its row of G (never narrower than Wald).
+    local = local_energy(arrays, inverse, envelope)
+    variance = np.maximum(local, s2 * t**2) / t**2 * np.diag(inverse)
+    se = np.sqrt(np.clip(np.diag(cov_theta), 0, None))
+    factor = np.where(se > 0, np.sqrt(variance) / np.where(se > 0, se, 1.0), 1.0)
+    keep("local-set-membership", cov_theta * np.outer(factor, factor), dof)
+    return out, shares
 
 
 def dominating(first: np.ndarray, second: np.ndarray) -> np.ndarray:
@@ -220,18 +280,23 @@ def discrepancy_meat(problem, jac, residual) -> np.ndarray:
 def systematic_parts(problem, jac, residual) -> tuple[np.ndarray, float]:
     """:func:`discrepancy_meat` and the energy Σ_k δ_k² of the cycle-repeating residual over
     all runs (scaled, weighted units; the random part of the phase means removed)."""
+    return systematic_parts_of(fit_arrays(problem, jac, residual))
+
+
+def systematic_parts_of(arrays: FitArrays) -> tuple[np.ndarray, float]:
+    """:func:`systematic_parts` from a fit's arrays."""
+    jac = arrays.jac
     meat, energy = np.zeros((jac.shape[1], jac.shape[1])), 0.0
-    for run, lay in zip(problem.runs, problem.layouts, strict=True):
-        rows = lay.residual_slice
-        time = np.asarray(run.time)[lay.residual_samples]
-        phase = (time - float(run.time[0])) * run.frequency
+    for run in np.unique(arrays.runs):
+        rows = arrays.runs == run
+        phase = arrays.phase[rows]
         cycles = float(np.ptp(phase))
         if cycles < 1.5:
             continue  # one cycle: nothing repeats to tell discrepancy from noise
         bins = max(8, int(phase.size / cycles))
         index = np.minimum((np.mod(phase, 1.0) * bins).astype(int), bins - 1)
         count = np.bincount(index, minlength=bins).astype(float)
-        r = residual[rows]
+        r = arrays.residual[rows]
         use = count >= 2
         total = np.bincount(index, r, minlength=bins)
         mean = np.where(use, total / np.maximum(count, 1), 0.0)

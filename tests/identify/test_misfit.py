@@ -1,0 +1,125 @@
+"""The bias bound of a model-form discrepancy (fdident.identify.misfit) on linear models
+whose discrepancy is known."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fdident.identify.misfit import (
+    Envelope,
+    FitArrays,
+    bias_bound,
+    gain,
+    systematic_envelope,
+    widened,
+)
+from fdident.identify.uncertainty import covariance_methods, t_quantile
+
+RUNS, PER_CYCLE, CYCLES = 6, 200, 2
+
+
+def run_means_removed(values, runs):
+    """Each run's mean removed (the offsets' projection P)."""
+    means = np.array([values[runs == i].mean(axis=0) for i in range(RUNS)])
+    return values - means[runs]
+
+
+def valve_case(rng, amplitude=3.0, sigma=1.0):
+    """y = X·β + δ + ε over 6 runs of 2 cycles: column 0 a valve-like term active in the
+    first half cycle, column 1 one active in the second half only (a full sine period
+    there: zero mean per run, so the offsets' projection leaves it alone and it is
+    orthogonal to column 0); δ a sharp transition (a valve smoothing the model does not
+    have) at phase 0.05, repeating every cycle, where only column 0 is sensitive. Returns
+    the fit's arrays, (JᵀJ)⁻¹, s², the error β̂ − β and the true shift G·δ."""
+    phase = np.tile(np.arange(PER_CYCLE * CYCLES) / PER_CYCLE, RUNS)
+    runs = np.repeat(np.arange(RUNS), PER_CYCLE * CYCLES)
+    f = np.mod(phase, 1.0)
+    level = 1.0 + runs  # runs of different amplitude
+    x = np.column_stack([np.clip(np.sin(2 * np.pi * f), 0, None) ** 2 * level,
+                         np.sin(4 * np.pi * f) * (f >= 0.5) * level])  # fmt: skip
+    x = run_means_removed(x, runs)
+    delta = amplitude * sigma * np.tanh((f - 0.05) / 0.02) * np.exp(-(((f - 0.05) / 0.08) ** 2))
+    delta = run_means_removed(delta, runs)
+    beta = np.array([1.0, -2.0])
+    y = x @ beta + delta + rng.normal(0.0, sigma, x.shape[0])
+    inverse = np.linalg.inv(x.T @ x)
+    estimate = inverse @ x.T @ y
+    residual = x @ estimate - y  # the fit's sign convention: model − data
+    s2 = float(residual @ residual) / (y.size - 2)
+    arrays = FitArrays(x, residual, runs, phase)
+    return arrays, inverse, s2, estimate - beta, inverse @ x.T @ delta
+
+
+def test_bias_bound_holds_the_true_shift_of_a_known_discrepancy():
+    """On 30 noise draws of a linear model with a known cycle-repeating discrepancy, the
+    bound from the measured envelope (the residual alone: the discrepancy is not given to
+    it) holds the true shift G·δ of both parameters every time, and is not vacuous (less
+    than 4× the shift of the sensitive parameter). Measured: bound / |shift| 1.82-2.77
+    (column 0); with a significance cut at 2 standard errors it fails in 2 of 30."""
+    rng = np.random.default_rng(11)
+    ratios = []
+    for _ in range(30):
+        arrays, inverse, _, _, shift = valve_case(rng)
+        bound = bias_bound(arrays, inverse, systematic_envelope(arrays))
+        assert np.all(bound >= np.abs(shift)), (bound, shift)
+        ratios.append(bound[0] / abs(shift[0]))
+    assert max(ratios) < 4.0
+
+
+def test_bias_bound_is_the_shift_of_the_worst_discrepancy_within_the_envelope():
+    """With the envelope given (e_b per phase bin), the bound equals |G·δ| of the
+    discrepancy with each bin's sign aligned with G's bin sum, and no discrepancy within the
+    envelope moves the estimate further (200 random signs and magnitudes)."""
+    rng = np.random.default_rng(3)
+    arrays, inverse, _, _, _ = valve_case(rng)
+    bins = arrays.runs * 16 + np.minimum((np.mod(arrays.phase, 1.0) * 16).astype(int), 15)
+    envelope = Envelope(bins, rng.uniform(0.0, 2.0, RUNS * 16))
+    bound = bias_bound(arrays, inverse, envelope)
+    g = gain(arrays, inverse)
+    for i in range(2):
+        sums = np.bincount(bins, g[i], minlength=RUNS * 16)
+        worst = np.sign(sums)[bins] * envelope.row_values()
+        assert np.isclose(abs(g[i] @ worst), bound[i], rtol=1e-10)
+        for _ in range(100):
+            delta = rng.uniform(-1, 1, RUNS * 16)[bins] * envelope.row_values()
+            assert abs(g[i] @ delta) <= bound[i] * (1 + 1e-12)
+
+
+def test_bias_bound_holds_both_truths_where_one_set_membership_factor_cannot():
+    """The discrepancy biases the sensitive parameter (column 0) and leaves the other alone.
+    Wald misses column 0; set membership's single factor holds it only by widening column 1
+    as much, more than 10× its Wald interval; the bias bound holds both truths (30 draws)
+    with column 1 at most half as wide as set membership's. Measured: Wald holds column 0
+    in 0 of 30; set membership column 1 at 11.5-12.7× Wald; bias bound column 0 at
+    7.5-10.7× Wald, column 1 at 0.26-0.47 of set membership's width."""
+    rng = np.random.default_rng(7)
+    held = {"wald": 0, "set-membership": 0, "bias-bound": 0}
+    widths = {"set-membership": [], "bias-bound": []}
+    for _ in range(30):
+        arrays, inverse, s2, error, _ = valve_case(rng)
+        dof = arrays.residual.size - 2
+        methods, _ = covariance_methods(arrays, s2, dof, inverse, np.zeros(2, dtype=bool))
+        t = t_quantile(dof)
+        half = {m: t * methods[m].std_error_theta for m in held}
+        for m in held:
+            held[m] += int(np.all(np.abs(error) <= half[m]))
+        for m in widths:
+            widths[m].append(half[m][1] / half["wald"][1])
+    assert held["wald"] <= 3
+    assert held["bias-bound"] == 30
+    assert min(widths["set-membership"]) > 10.0
+    assert np.all(np.array(widths["bias-bound"]) <= 0.5 * np.array(widths["set-membership"]))
+
+
+def test_widened_adds_the_bound_to_each_half_width_and_keeps_the_correlations():
+    rng = np.random.default_rng(4)
+    a = rng.normal(size=(3, 3))
+    cov = a @ a.T
+    bound = np.array([0.5, 0.0, 2.0])
+    t = 2.0
+    out = widened(cov, bound, t)
+    se, new = np.sqrt(np.diag(cov)), np.sqrt(np.diag(out))
+    assert np.allclose(t * new, t * se + bound)
+    assert np.allclose(out / np.outer(new, new), cov / np.outer(se, se))
+    quadrature = np.sqrt(np.diag(widened(cov, bound, t, "quadrature")))
+    assert np.allclose(t * quadrature, np.hypot(t * se, bound))
