@@ -62,6 +62,9 @@ METHODS = {
     "(J_PᵀWJ_P)⁻¹J_PᵀW, e_b the cycle-repeating residual's debiased RMS in phase bin b (32 "
     "a cycle) and c = 1.5 for the part of the discrepancy the parameters absorb, added to "
     "the t·standard error",
+    "floor-bias": "the jackknife floor's interval ± the bias bound without the factor c "
+    "(Σ_b |Σ_{t∈b} G_it|·e_b): the runs' disagreement and the worst shift by a discrepancy "
+    "within the measured envelope together",
     "local-set-membership": "set membership with a tolerance per parameter: the "
     "cycle-repeating residual's energy weighted by where that parameter's row of G lies "
     "(never narrower than Wald)",
@@ -218,6 +221,12 @@ def covariance_methods(
     # measured systematic envelope (fdident.identify.misfit).
     bound = bias_bound(arrays, inverse, envelope)
     keep("bias-bound", widened(np.nan_to_num(cov_theta), ABSORBED * bound, t), dof)
+    # The run jackknife floored at Wald (the adequate fit's interval) ± the bias bound
+    # itself (no factor: the jackknife counts the runs' disagreement the bound leaves out).
+    if "jackknife-floor" in out:
+        floor = np.nan_to_num(out["jackknife-floor"].covariance_theta)
+        groups = out["jackknife-floor"].dof
+        keep("floor-bias", widened(floor, bound, t_quantile(groups)), groups)
     # Local set membership: each parameter's tolerance the envelope's energy seen through
     # its row of G (never narrower than Wald).
     local = local_energy(arrays, inverse, envelope)

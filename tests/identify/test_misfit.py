@@ -88,27 +88,28 @@ def test_bias_bound_is_the_shift_of_the_worst_discrepancy_within_the_envelope():
 def test_bias_bound_holds_both_truths_where_one_set_membership_factor_cannot():
     """The discrepancy biases the sensitive parameter (column 0) and leaves the other alone.
     Wald misses column 0; set membership's single factor holds it only by widening column 1
-    as much, more than 10× its Wald interval; the bias bound holds both truths (30 draws)
-    with column 1 at most half as wide as set membership's. Measured: Wald holds column 0
-    in 0 of 30; set membership column 1 at 11.5-12.7× Wald; bias bound column 0 at
-    7.5-10.7× Wald, column 1 at 0.26-0.47 of set membership's width."""
+    as much, more than 10× its Wald interval; the bias bound (Wald's and the run jackknife
+    floor's) holds both truths (30 draws) with column 1 at most half as wide as set
+    membership's. Measured: Wald holds column 0 in 0 of 30; set membership column 1 at
+    11.5-12.7× Wald; bias-bound column 0 at 7.5-10.7× Wald, column 1 at 0.26-0.47 of set
+    membership's width (floor-bias 0.25-0.47)."""
     rng = np.random.default_rng(7)
-    held = {"wald": 0, "set-membership": 0, "bias-bound": 0}
-    widths = {"set-membership": [], "bias-bound": []}
+    held = {"wald": 0, "set-membership": 0, "bias-bound": 0, "floor-bias": 0}
+    widths = {"set-membership": [], "bias-bound": [], "floor-bias": []}
     for _ in range(30):
         arrays, inverse, s2, error, _ = valve_case(rng)
         dof = arrays.residual.size - 2
         methods, _ = covariance_methods(arrays, s2, dof, inverse, np.zeros(2, dtype=bool))
-        t = t_quantile(dof)
-        half = {m: t * methods[m].std_error_theta for m in held}
+        half = {m: t_quantile(methods[m].dof) * methods[m].std_error_theta for m in held}
         for m in held:
             held[m] += int(np.all(np.abs(error) <= half[m]))
         for m in widths:
             widths[m].append(half[m][1] / half["wald"][1])
     assert held["wald"] <= 3
-    assert held["bias-bound"] == 30
+    assert held["bias-bound"] == held["floor-bias"] == 30
     assert min(widths["set-membership"]) > 10.0
-    assert np.all(np.array(widths["bias-bound"]) <= 0.5 * np.array(widths["set-membership"]))
+    for m in ("bias-bound", "floor-bias"):
+        assert np.all(np.array(widths[m]) <= 0.5 * np.array(widths["set-membership"])), m
 
 
 def test_widened_adds_the_bound_to_each_half_width_and_keeps_the_correlations():
