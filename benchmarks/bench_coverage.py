@@ -42,6 +42,15 @@ per damper, method and parameter).
 
 Targets: the default (``ci95`` of the default fit) holds >= 93 % (goal 95 %); where the
 Wald interval already holds the truth, the default is at most 3× wider (median).
+
+The fits are the expensive part: ``--save DIR`` keeps, per damper, what the interval
+methods need of the default fit (``fdident.identify.misfit.FitArrays``, (J_PᵀWJ_P)⁺, s²,
+the scaled-to-physical conversion, the truth: ``damper_NN.npz``) and its row
+(``damper_NN.json``); ``--evaluate DIR`` computes every interval of the default fits again
+from those by today's code, without refitting (seconds), and says to what precision it
+reproduces the fits' own intervals; ``--candidates`` adds variants of the model-form
+intervals (:func:`candidates`). The unweighted fit's intervals are not saved: the
+"unweighted" rows of a method defined differently since the fit are left out.
 """
 
 from __future__ import annotations
