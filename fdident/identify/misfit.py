@@ -82,6 +82,9 @@ class Envelope:
     rms: np.ndarray  # (n_bins,) e_b
 
     def row_values(self) -> np.ndarray:
+        """e_b of every row's bin (0 for a row in none)."""
+        if self.rms.size == 0:
+            return np.zeros(self.bins.size)
         return np.where(self.bins >= 0, self.rms[np.maximum(self.bins, 0)], 0.0)
 
 

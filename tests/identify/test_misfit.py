@@ -124,3 +124,18 @@ def test_widened_adds_the_bound_to_each_half_width_and_keeps_the_correlations():
     assert np.allclose(out / np.outer(new, new), cov / np.outer(se, se))
     quadrature = np.sqrt(np.diag(widened(cov, bound, t, "quadrature")))
     assert np.allclose(t * quadrature, np.hypot(t * se, bound))
+
+
+def test_runs_of_one_cycle_show_no_systematic_residual_and_the_bound_is_zero():
+    """With one recorded cycle a run's repeating residual cannot be told from noise: no
+    envelope, no bias bound, and bias-bound is Wald's interval."""
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(300, 2))
+    runs, phase = np.repeat(np.arange(3), 100), np.tile(np.arange(100) / 100.0, 3)
+    arrays = FitArrays(x, rng.normal(size=300), runs, phase)
+    inverse = np.linalg.inv(x.T @ x)
+    envelope = systematic_envelope(arrays)
+    assert envelope.rms.size == 0 and not np.any(envelope.row_values())
+    assert not np.any(bias_bound(arrays, inverse, envelope))
+    methods, _ = covariance_methods(arrays, 1.0, 298, inverse, np.zeros(2, dtype=bool))
+    assert np.allclose(methods["bias-bound"].covariance_theta, methods["wald"].covariance_theta)
