@@ -19,7 +19,7 @@ from fdident.identify.uncertainty import (
     METHODS,
     MIN_BLOCKS,
     MIN_JACKKNIFE_RUNS,
-    MODEL_FORM_METHOD,
+    MODEL_FORM_METHODS,
     STATISTICAL_METHOD,
     Covariance,
     Uncertainty,
@@ -297,10 +297,16 @@ class FitResult:
         if self.adequacy is not None:
             shows = (", which counts the model-form error this fit's residual shows"
                      if not self.adequacy.adequate else "")  # fmt: skip
-        if self.interval_method == MODEL_FORM_METHOD:
+        if self.interval_method == "floor-bias":
+            return ("the fit is not adequate: its residual repeats every cycle, a model-form "
+                    "error, so the interval adds to the runs' disagreement the largest shift "
+                    "of each parameter by a discrepancy as large as that systematic misfit; "
+                    "chosen by measurement (benchmarks/bench_coverage.py)")  # fmt: skip
+        if self.interval_method == "set-membership":
             return ("the fit is not adequate: its residual repeats every cycle, a model-form "
                     "error, so the interval holds every parameter set whose fit is worse by "
-                    "less than that systematic misfit; chosen by measurement "
+                    f"less than that systematic misfit (fewer than {MIN_JACKKNIFE_RUNS} runs "
+                    "for the bias-bounded jackknife); chosen by measurement "
                     "(benchmarks/bench_coverage.py)")  # fmt: skip
         if self.interval_method in ("jackknife-runs", "jackknife-floor"):
             floor = (", never narrower than Wald (a jackknife over few runs is itself "
@@ -436,12 +442,15 @@ def _intervals(problem, values, slope, cov: Covariance):
 
 def choose_method(adequacy: Adequacy | None, intervals: dict, methods: dict) -> str:
     """The interval in ``ci95``: the model-form one when the data show model-form error (the
-    fit is not adequate), else the statistical default (both chosen by measurement,
+    fit is not adequate; floor-bias, with fewer than MIN_JACKKNIFE_RUNS runs set
+    membership), else the statistical default (both chosen by measurement,
     benchmarks/bench_coverage.py); with fewer than MIN_JACKKNIFE_RUNS runs the cycle
     sandwich, and with fewer than MIN_BLOCKS cycles Wald (a covariance estimated from a
     handful of blocks is itself too uncertain)."""
-    if adequacy is not None and not adequacy.adequate and MODEL_FORM_METHOD in intervals:
-        return MODEL_FORM_METHOD
+    if adequacy is not None and not adequacy.adequate:
+        for method in MODEL_FORM_METHODS:
+            if method in intervals:
+                return method
     if STATISTICAL_METHOD in intervals:
         return STATISTICAL_METHOD
     fallback = methods.get(FALLBACK_METHOD)

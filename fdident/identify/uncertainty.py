@@ -77,7 +77,9 @@ METHODS = {
 # Chosen by measurement (benchmarks/bench_coverage.py): the interval in ci95 of an adequate
 # fit, and of one whose residual shows model-form error.
 STATISTICAL_METHOD = "jackknife-floor"
-MODEL_FORM_METHOD = "set-membership"
+# The model-form interval, in order of preference: floor-bias needs the run jackknife
+# (MIN_JACKKNIFE_RUNS runs); with fewer runs set membership.
+MODEL_FORM_METHODS = ("floor-bias", "set-membership")
 FALLBACK_METHOD = "sandwich-cycles"  # in ci95 when there are fewer than MIN_JACKKNIFE_RUNS
 MIN_JACKKNIFE_RUNS = 6
 MIN_BLOCKS = 10  # cycles for the cycle sandwich in ci95 (fewer: Wald)

@@ -170,7 +170,7 @@ def test_default_intervals_hold_the_truth_where_todays_wald_intervals_do_not(fd_
         after = fit(traces, start, FAMILY_FREE)
         assert before.success and after.success
         assert not after.adequacy.adequate  # the model-form difference shows
-        assert after.interval_method == "set-membership"
+        assert after.interval_method == "floor-bias"
         for k in FAMILY_FREE:
             low, high = before.intervals["wald"][k]
             wald_held += low <= truth[k] <= high
