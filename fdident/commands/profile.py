@@ -29,7 +29,10 @@ def add_parser(subparsers) -> None:
             "covariance), at the parameter's bound, or after --max-points. Writes "
             "profiles.csv (every point), profile_summary.csv and profile_report.md (Wald and "
             "profile intervals, verdict: identifiable, practically non-identifiable or "
-            "structurally non-identifiable) and profile_<name>.png per parameter. The two "
+            "structurally non-identifiable) and profile_<name>.png per parameter. With "
+            "--per-group every group's value can be profiled (NAME@GROUP), each point "
+            "re-fitting the shared values and every group's; the report lists the shared ones "
+            "once and the per-group ones per group, with profile_groups_<NAME>.png. The two "
             "sides of each parameter are independent tasks (--workers, --scheduler)."
         ),
     )
@@ -39,8 +42,15 @@ def add_parser(subparsers) -> None:
     )
     parser.add_argument("--free", required=True, help="comma-separated free parameters of the fit")
     parser.add_argument(
-        "--profile", required=True, help="comma-separated free parameters to profile, e.g. A_CO,k_a"
-    )
+        "--per-group", default="", metavar="NAMES",
+        help="comma-separated parameters the fit takes once per group of conditions.csv (as "
+        "for fdident fit); their start values per group from the groups of --params",
+    )  # fmt: skip
+    parser.add_argument(
+        "--profile", required=True,
+        help="comma-separated fitted values to profile, e.g. A_CO,k_a; after --per-group "
+        "A_BVO@click_12 for one group's value and A_BVO for every group's",
+    )  # fmt: skip
     parser.add_argument("--config", type=Path, help="fit settings YAML (configs/fit.yaml)")
     parser.add_argument("--out", required=True, type=Path, help="output folder")
     add_option_argument(parser, "; overrides model_options of --config")
@@ -59,14 +69,17 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
+    from fdident.identify.conditions import ParameterMapping, fitted_count
     from fdident.identify.profile import (
         ProfileSettings,
         check_profiled,
+        fitted_values,
         profile_likelihood,
         write_profiles,
     )
     from fdident.identify.solve import fit
     from fdident.parallel import parse_scheduler
+    from fdident.parameter_groups import group_values
     from fdident.parameters import load_parameters
     from fdident.rig import read_measurements
     from fdident.rig.conditions import find_conditions
@@ -74,7 +87,10 @@ def run(args) -> int:
     # Every input is checked before anything is fitted or written.
     start = load_parameters(args.params)
     free = free_names(args.free)
-    names = check_profiled([n.strip() for n in args.profile.split(",") if n.strip()], free)
+    per_group = [n.strip() for n in args.per_group.split(",") if n.strip()]
+    asked = [n.strip() for n in args.profile.split(",") if n.strip()]
+    if not per_group:
+        check_profiled(asked, free)
     settings = fit_settings_from_args(args)
     if not (math.isfinite(args.max_step) and args.max_step > 0):
         raise ConfigError(f"--max-step must be positive, got {args.max_step}",
@@ -86,15 +102,17 @@ def run(args) -> int:
     scheduler = parse_scheduler(args.scheduler)
     traces = read_measurements(args.measurements, stroke=stroke_amplitude(start))
     conditions = find_conditions(args.measurements, traces.names)  # each run with its own row
-    if conditions is not None:
-        conditions.check_fit(free, [])
+    mapping = ParameterMapping.build(traces.names, start, free, per_group, conditions)  # refuses
+    names = check_profiled(asked, free, per_group, mapping.groups)
+    group_start = group_values(args.params) if per_group else None
     say = progress_printer(args.quiet)
     for warning in traces.warnings:
         say(f"warning: {warning}")
 
-    say(f"fitting {len(free)} parameters to {len(traces)} runs from {args.params} (the optimum "
-        "the profiles start from)")  # fmt: skip
-    result = fit(traces, start, free, settings, message=say, conditions=conditions)
+    say(f"fitting {fitted_count(free, per_group, mapping.groups)} to {len(traces)} runs from "
+        f"{args.params} (the optimum the profiles start from)")  # fmt: skip
+    result = fit(traces, start, free, settings, message=say, conditions=conditions,
+                 per_group=per_group, group_start=group_start)  # fmt: skip
     check_interrupted()
     if not result.success:
         raise ConvergenceError(
@@ -102,7 +120,11 @@ def run(args) -> int:
             "it; fit first with fdident fit",
             file=args.params,
         )
-    moved = max(abs(result.parameters[n] / start[n] - 1) if start[n] else 0.0 for n in free)
+    used = getattr(result, "mapping", None)  # a fit with conditions: its start values
+    starts = (dict(zip(used.labels, used.start_values, strict=True)) if used is not None
+              else {n: start[n] for n in result.free})  # fmt: skip
+    values = fitted_values(result)
+    moved = max(abs(values[n] / starts[n] - 1) if starts[n] else 0.0 for n in result.free)
     say(f"optimum: cost {result.final_cost:.8g} (largest change from --params {100 * moved:.2g} "
         f"%); profiling {', '.join(names)}")  # fmt: skip
 

@@ -39,6 +39,19 @@ def label(name: str, group: str | None) -> str:
     return name if group is None else f"{name}{GROUP_SEPARATOR}{group}"
 
 
+def fitted_count(free, per_group=(), groups=()) -> str:
+    """How many values a fit takes, for its progress line: ``2 parameters (A_PVO, A_BVO)``,
+    with per-group ones ``5 values: 1 shared (g_PVR) + 1 per group (A_BVO) x 4 groups``."""
+    free, per_group = list(free), list(per_group)
+    if not per_group:
+        return f"{len(free)} parameters ({', '.join(free)})"
+    total = len(free) + len(per_group) * len(groups)
+    return (
+        f"{total} values: {len(free)} shared ({', '.join(free) or 'none'}) + "
+        f"{len(per_group)} per group ({', '.join(per_group)}) x {len(groups)} groups"
+    )
+
+
 def parameter_of(fitted: str) -> str:
     """The parameter key of a fitted value's name (``A_BVO@click_12`` -> ``A_BVO``)."""
     return fitted.split(GROUP_SEPARATOR, 1)[0]

@@ -33,6 +33,13 @@ process pool or on Dask, with identical results. Each side builds the fit's own 
 by the fit's trust region with the profiled entry of θ held
 (:func:`fdident.identify.solve.solve_with_fixed`); a fit made with IPOPT is profiled by the
 trust region too.
+
+A fit over a damper's settings (``--per-group``, :mod:`fdident.identify.conditions`) is
+profiled value by value, named as the fit names them: a shared parameter by its key
+(``A_PVO``), one group's value as ``A_BVO@click_12``, and a per-group parameter's key alone
+(``A_BVO``) stands for its value in every group (:func:`resolve_profiled`). Each point fixes
+that one value and re-fits every other one, the shared ones and every group's, with each run's
+own conditions; the report lists the shared values once and the per-group ones per group.
 """
 
 from __future__ import annotations
@@ -45,6 +52,7 @@ import pandas as pd
 from scipy import stats
 
 from fdident.errors import ConfigError, FdidentError, FitError
+from fdident.identify.conditions import GROUP_SEPARATOR, label, parameter_of
 from fdident.identify.scaling import ParameterScaling
 from fdident.parameters import SPECS, ParameterSet
 from fdident.units import from_si
@@ -139,6 +147,8 @@ class SideTask:
     settings: ProfileSettings
     run_weights: tuple | None = None  # the fit's per-run residual weights (weighted fit)
     conditions: object = None  # the runs' Conditions (conditions.csv) the fit was made with
+    per_group: tuple[str, ...] = ()  # parameters fitted once per group (``free``: the shared)
+    group_values: dict | None = None  # {group: {parameter: SI value}} at the optimum
 
 
 def walk(evaluate, direction: int, first_step: float, bound: float, reference: float,
@@ -255,8 +265,10 @@ def profile_side(task: SideTask) -> Side:
     if task.conditions is not None:  # each run with its own row, as the fit had it
         from fdident.identify.conditions import ParameterMapping
 
+        # Every fitted value starts at the optimum (θ = 0 there), each group's at its own.
         mapping = ParameterMapping.build([r.name for r in runs], task.optimum, list(task.free),
-                                         (), task.conditions)  # fmt: skip
+                                         task.per_group, task.conditions,
+                                         task.group_values)  # fmt: skip
     problem = ShootingProblem(runs, task.optimum, list(task.free), settings, mapping=mapping)
     if task.run_weights is not None:  # the fit's cost, with its per-run weights
         problem.set_run_weights(task.run_weights)
@@ -390,16 +402,19 @@ def profile_likelihood(
     scheduler=None,
     progress=None,
 ) -> list[Profile]:
-    """Profile the likelihood of each named free parameter around a converged fit.
+    """Profile the likelihood of each named fitted value around a converged fit.
 
     Parameters
     ----------
     traces
         The data the fit was made to (:class:`fdident.rig.traces.Traces`).
     result
-        The converged :class:`fdident.identify.result.FitResult` (optimum, cost, s², Wald).
+        The converged :class:`fdident.identify.result.FitResult` (optimum, cost, s², Wald),
+        or :class:`fdident.identify.groups.GroupFitResult` of a fit with conditions.
     names
-        Free parameters to profile.
+        Fitted values to profile: free parameters; after a per-group fit also
+        ``NAME@GROUP`` and a per-group ``NAME`` alone for every group's
+        (:func:`resolve_profiled`).
     settings
         :class:`ProfileSettings`.
     workers, scheduler
@@ -410,17 +425,15 @@ def profile_likelihood(
     Raises
     ------
     FitError
-        For a name that is not free in ``result``, a fit that did not converge, or a
-        residual variance that is not positive.
+        For a name that is not fitted in ``result`` (or a group it does not have), a fit
+        that did not converge, or a residual variance that is not positive.
     """
     from fdident.parallel import run_tasks
 
     settings = (settings or ProfileSettings()).validate()
-    if getattr(result, "per_group", None):
-        raise FitError("the profile likelihood does not take per-group parameters yet "
-                       f"({', '.join(result.per_group)}); profile shared ones")  # fmt: skip
     conditions = getattr(result, "conditions", None)
-    check_profiled(names, result.free)
+    per_group = tuple(getattr(result, "per_group", None) or ())
+    names = resolve_profiled(names, list(result.free), per_group)
     if not result.success:
         raise FitError(f"the fit did not converge ({result.status}): nothing to profile around")
     variance = float(result.uncertainty.residual_variance)
@@ -432,9 +445,13 @@ def profile_likelihood(
     wald_ci = getattr(result, "intervals", {}).get("wald", result.ci95)
     noise = getattr(result, "noise", None)
     weights = None if noise is None else tuple(float(v) for v in noise.weights)
+    optimum = fitted_values(result)
+    shared = tuple(result.shared if per_group else result.free)
+    group_values = result.mapping.by_group(list(optimum.values())) if per_group else None
     tasks, meta = [], []
     for name in names:
-        scaling = ParameterScaling.build([name], result.parameters, kind)
+        key = parameter_of(name)
+        scaling = ParameterScaling.build([key], ParameterSet({key: optimum[name]}), kind)
         low, high = scaling.bounds()
         slope = float(scaling.derivative([0.0])[0])
         se_u = wald_se[name] / slope
@@ -442,9 +459,10 @@ def profile_likelihood(
         first = min(settings.first_step * se_u, settings.max_step) if determined else math.nan
         first = first if determined else UNDETERMINED_FIRST_STEP
         for direction, bound in ((-1, float(low[0])), (1, float(high[0]))):
-            tasks.append(SideTask(traces, result.parameters, tuple(result.free), result.settings,
+            tasks.append(SideTask(traces, result.parameters, shared, result.settings,
                                   name, direction, first, bound, result.final_cost, variance,
-                                  settings, weights, conditions))  # fmt: skip
+                                  settings, weights, conditions, per_group,
+                                  group_values))  # fmt: skip
         meta.append((name, scaling.kinds[0], slope))
 
     def report(done, total, index, side):
@@ -458,32 +476,74 @@ def profile_likelihood(
     reference = min([result.final_cost, *costs])
     profiles = []
     for k, (name, kind_u, slope) in enumerate(meta):
-        profile = Profile(name, result.parameters[name], kind_u, slope, wald_se[name],
+        profile = Profile(name, optimum[name], kind_u, slope, wald_se[name],
                           tuple(wald_ci[name]), dict(zip(SIDES, sides[2 * k : 2 * k + 2],
                                                              strict=True)),
-                          reference, variance, result.final_cost,
-                          {n: result.parameters[n] for n in result.free})  # fmt: skip
+                          reference, variance, result.final_cost, dict(optimum))  # fmt: skip
         _check(profile)
         profiles.append(profile)
     return profiles
 
 
-def check_profiled(names: list[str], free: list[str]) -> list[str]:
-    """Validate the names to profile: known, not repeated, and free in the fit."""
+def fitted_values(result) -> dict[str, float]:
+    """Every fitted value of ``result`` by the name the fit gives it [SI]: the free
+    parameters, and after a per-group fit ``NAME@GROUP`` for each group's value."""
+    values = getattr(result, "values", None) or {}
+    return {name: float(values[name] if name in values else result.parameters[name])
+            for name in result.free}  # fmt: skip
+
+
+def resolve_profiled(names: list[str], fitted: list[str], per_group=()) -> list[str]:
+    """The fitted values to profile, in the order given (a per-group key: its groups in order).
+
+    ``names`` may hold a fitted value's name (``A_PVO``, ``A_BVO@click_12``) or a per-group
+    parameter's key alone (``A_BVO``: its value in every group).
+
+    Raises
+    ------
+    FitError
+        No name; a name unknown, not fitted (not free), a group the fit does not have, or a
+        value named twice (location ``--profile``).
+    """
     if not names:
         raise FitError("no parameters to profile given", location="--profile")
-    unknown = [n for n in names if n not in SPECS]
-    if unknown:
-        raise FitError(f"unknown parameter(s) {unknown} to profile; see fdident.parameters",
-                       location="--profile")  # fmt: skip
-    if len(set(names)) != len(names):
-        raise FitError(f"parameters to profile repeated: {names}", location="--profile")
-    fixed = [n for n in names if n not in free]
-    if fixed:
-        raise FitError(f"{fixed} to profile are not free (--free {','.join(free)}): a profile "
-                       "re-optimises the free parameters around a free one",
-                       location="--profile")  # fmt: skip
-    return list(names)
+    fitted, per_group = list(fitted), list(per_group)
+    groups = [name.split(GROUP_SEPARATOR, 1)[1] for name in fitted if GROUP_SEPARATOR in name]
+    groups = list(dict.fromkeys(groups))
+    chosen: list[str] = []
+    for name in names:
+        key, _, group = name.partition(GROUP_SEPARATOR)
+        if key not in SPECS:
+            raise FitError(f"unknown parameter {key!r} to profile; see fdident.parameters",
+                           location="--profile")  # fmt: skip
+        if name in fitted:
+            chosen.append(name)
+        elif group and key in per_group:
+            raise FitError(f"{name}: the fit has no group {group!r} (its groups: "
+                           f"{', '.join(groups)})", location="--profile")  # fmt: skip
+        elif group:
+            raise FitError(f"{name}: {key} is not fitted per group (--per-group "
+                           f"{','.join(per_group) or 'none'})", location="--profile")  # fmt: skip
+        elif key in per_group:
+            chosen += [label(key, g) for g in groups]
+        else:
+            shared = [n for n in fitted if GROUP_SEPARATOR not in n]
+            raise FitError(f"{[name]} to profile are not free (--free {','.join(shared)}"
+                           + (f", --per-group {','.join(per_group)}" if per_group else "")
+                           + "): a profile re-optimises the fitted values around a fitted one",
+                           location="--profile")  # fmt: skip
+    repeated = sorted({n for n in chosen if chosen.count(n) > 1})
+    if repeated:
+        raise FitError(f"parameters to profile repeated: {repeated}", location="--profile")
+    return chosen
+
+
+def check_profiled(names: list[str], free: list[str], per_group=(), groups=()) -> list[str]:
+    """Validate the names to profile before a fit: known, not repeated, and fitted (free, or
+    per group: ``NAME@GROUP`` or ``NAME`` for every group of ``groups``); see
+    :func:`resolve_profiled`."""
+    fitted = [*free, *(label(n, g) for g in groups for n in per_group)]
+    return resolve_profiled(names, fitted, per_group)
 
 
 def _check(profile: Profile) -> None:
@@ -501,7 +561,7 @@ def _check(profile: Profile) -> None:
             values = ", ".join(f"{_in_file_unit(name, p.value):.4g}" for p in failed)
             profile.warnings.append(
                 f"{name} {side_name} side: the re-optimisation did not converge at {values} "
-                f"{SPECS[name].file_unit}; those costs are upper bounds of the profile"
+                f"{_unit(name)}; those costs are upper bounds of the profile"
             )
         if side.end == "failed":
             profile.warnings.append(f"{name} {side_name} side stopped: {side.message}")
@@ -509,25 +569,37 @@ def _check(profile: Profile) -> None:
             last = side.points[-1].value
             profile.warnings.append(
                 f"{name} {side_name} side: still below the threshold at "
-                f"{_in_file_unit(name, last):.4g} {SPECS[name].file_unit} after "
+                f"{_in_file_unit(name, last):.4g} {_unit(name)} after "
                 f"{len(side.points)} points (raise max_points to walk further)"
             )
 
 
+def _unit(name: str) -> str:
+    """The file unit of a fitted value (``A_BVO@click_12``: that of A_BVO)."""
+    return SPECS[parameter_of(name)].file_unit
+
+
 def _in_file_unit(name: str, value: float) -> float:
-    return from_si(value, SPECS[name].file_unit)
+    return from_si(value, _unit(name))
 
 
 # Output ---------------------------------------------------------------------------------------
 
 
+def group_of(name: str) -> str:
+    """The group of a fitted value's name ("" for a shared one)."""
+    return name.partition(GROUP_SEPARATOR)[2]
+
+
 def profiles_table(profiles: list[Profile]) -> pd.DataFrame:
-    """``profiles.csv``: one row per point, values in file units, ordered by value."""
-    free = sorted({k for pr in profiles for _, p in pr.points() for k in p.parameters},
-                  key=list(SPECS).index)  # fmt: skip
+    """``profiles.csv``: one row per point, values in file units, ordered by value; every
+    fitted value at each point, named as the fit names it (``A_BVO@click_12``)."""
+    seen = list(dict.fromkeys(k for pr in profiles for _, p in pr.points() for k in p.parameters))
+    order = list(SPECS)
+    free = sorted(seen, key=lambda k: (order.index(parameter_of(k)), seen.index(k)))
     rows = []
     for profile in profiles:
-        unit = SPECS[profile.name].file_unit
+        unit = _unit(profile.name)
         for side, point in profile.points():
             row = {
                 "parameter": profile.name,
@@ -542,18 +614,17 @@ def profiles_table(profiles: list[Profile]) -> pd.DataFrame:
             }
             for k in free:
                 value = point.parameters.get(k)
-                row[f"{k} [{SPECS[k].file_unit}]"] = (
-                    math.nan if value is None else _in_file_unit(k, value)
-                )
+                row[f"{k} [{_unit(k)}]"] = math.nan if value is None else _in_file_unit(k, value)
             rows.append(row)
     return pd.DataFrame(rows)
 
 
 def summary_table(profiles: list[Profile]) -> pd.DataFrame:
-    """One row per profiled parameter: estimate, Wald and profile intervals, verdict."""
+    """One row per profiled value: estimate, Wald and profile intervals, verdict; ``group``
+    is the group of a per-group value (empty for a shared one)."""
     rows = []
     for profile in profiles:
-        unit = SPECS[profile.name].file_unit
+        unit = _unit(profile.name)
         low, high = profile.interval()
         ratio_low, ratio_high = profile.wald_ratios()
 
@@ -561,7 +632,8 @@ def summary_table(profiles: list[Profile]) -> pd.DataFrame:
             return math.nan if v is None else _in_file_unit(name, v)
 
         rows.append({
-            "parameter": profile.name, "unit": unit, "estimate": conv(profile.estimate),
+            "parameter": profile.name, "key": parameter_of(profile.name),
+            "group": group_of(profile.name), "unit": unit, "estimate": conv(profile.estimate),
             "wald_low": conv(profile.wald[0]), "wald_high": conv(profile.wald[1]),
             "profile_low": conv(low), "profile_high": conv(high),
             "lower_end": profile.sides["lower"].end, "upper_end": profile.sides["upper"].end,
@@ -570,25 +642,10 @@ def summary_table(profiles: list[Profile]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def report(profiles: list[Profile]) -> str:
-    """``profile_report.md``: the intervals, the verdicts and the plots."""
-    first = profiles[0]
-    lines = [
-        "# Profile likelihood",
-        "",
-        f"Each profiled parameter is fixed on a grid and the other free parameters and force "
-        f"offsets re-fitted, each point from its neighbour. Δ(2·NLL) = 2·(cost − cost*)/s² "
-        f"with the fit's residual variance s² = {first.variance:.4g} (scaled units, as in its "
-        f"covariance) and cost* = {first.reference:.8g}; the 95 % interval is where "
-        f"Δ(2·NLL) < {THRESHOLD:.3f} (χ² with one degree of freedom). The Wald interval is the "
-        "fit's (covariance); the ratios are profile / Wald half-widths (1 = the linearisation "
-        "holds).",
-        "",
-        "| parameter | unit | estimate | Wald 95 % CI | profile 95 % CI | ratio lower / upper "
-        "| verdict |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for row, profile in zip(summary_table(profiles).itertuples(), profiles, strict=True):
+def _summary_lines(rows, profiles, first: str) -> list[str]:
+    head = f"| {first} | unit | estimate | Wald 95 % CI | profile 95 % CI | ratio lower / upper "
+    lines = [head + "| verdict |", "|---|---|---|---|---|---|---|"]
+    for row, profile in zip(rows, profiles, strict=True):
         ends = []
         for value, side in ((row.profile_low, "lower"), (row.profile_high, "upper")):
             end = profile.sides[side].end
@@ -598,17 +655,94 @@ def report(profiles: list[Profile]) -> str:
         wald = (f"[{row.wald_low:.5g}, {row.wald_high:.5g}]"
                 if math.isfinite(row.wald_low) and math.isfinite(row.wald_high)
                 else "undetermined")  # fmt: skip
+        name = row.group if first == "group" else row.parameter
         lines.append(
-            f"| {row.parameter} | {row.unit} | {row.estimate:.5g} | {wald} | "
+            f"| {name} | {row.unit} | {row.estimate:.5g} | {wald} | "
             f"[{ends[0]}, {ends[1]}] | {ratios} | **{row.verdict}** |"
         )
-    lines += ["", "Side ends: crossed (the threshold), bound (the parameter's declared bound "
+    return lines
+
+
+def report(profiles: list[Profile]) -> str:
+    """``profile_report.md``: the intervals, the verdicts and the plots; after a per-group
+    fit the shared values once, then each per-group parameter with one row per group."""
+    first = profiles[0]
+    lines = [
+        "# Profile likelihood",
+        "",
+        f"Each profiled value is fixed on a grid and every other fitted value (shared and "
+        f"per group) and the force offsets re-fitted, each point from its neighbour. "
+        f"Δ(2·NLL) = 2·(cost − cost*)/s² "
+        f"with the fit's residual variance s² = {first.variance:.4g} (scaled units, as in its "
+        f"covariance) and cost* = {first.reference:.8g}; the 95 % interval is where "
+        f"Δ(2·NLL) < {THRESHOLD:.3f} (χ² with one degree of freedom). The Wald interval is the "
+        "fit's (covariance); the ratios are profile / Wald half-widths (1 = the linearisation "
+        "holds).",
+        "",
+    ]
+    rows = list(summary_table(profiles).itertuples())
+    shared = [k for k, p in enumerate(profiles) if not group_of(p.name)]
+    keys = list(dict.fromkeys(parameter_of(p.name) for p in profiles if group_of(p.name)))
+    if shared:
+        if keys:
+            lines += ["## Shared parameters", ""]
+        lines += _summary_lines([rows[k] for k in shared], [profiles[k] for k in shared],
+                                "parameter")  # fmt: skip
+        lines.append("")
+    for key in keys:
+        chosen = [k for k, p in enumerate(profiles) if group_of(p.name)
+                  and parameter_of(p.name) == key]  # fmt: skip
+        lines += [f"## {key} per group", ""]
+        lines += _summary_lines([rows[k] for k in chosen], [profiles[k] for k in chosen], "group")
+        lines += ["", f"![{key} per group](profile_groups_{key}.png)", ""]
+    lines += ["Side ends: crossed (the threshold), bound (the parameter's declared bound "
               "reached below the threshold), range (max_points reached), failed.", ""]  # fmt: skip
     warnings = [w for p in profiles for w in p.warnings]
     lines += ["## Warnings", "", *([f"- {w}" for w in warnings] or ["- none"]), ""]
     lines += ["## Profiles", ""]
     lines += [f"![{p.name}](profile_{p.name}.png)" for p in profiles]
     return "\n".join(lines) + "\n"
+
+
+def plot_groups(profiles: list[Profile], key: str, path, dpi: int = 100):
+    """The per-group values of ``key``: each group's estimate with its Wald and its profile
+    95 % interval side by side (an open end drawn to the last point explored, dashed)."""
+    from fdident.analysis.plots import new_figure, save_figure
+
+    chosen = [p for p in profiles if group_of(p.name) and parameter_of(p.name) == key]
+    unit = SPECS[key].file_unit
+    figure = new_figure((max(5.0, 1.2 * len(chosen) + 2.0), 4.0), dpi)
+    axes = figure.subplots()
+    for i, profile in enumerate(chosen):
+        estimate = _in_file_unit(profile.name, profile.estimate)
+        wald = [_in_file_unit(profile.name, v) for v in profile.wald]
+        axes.errorbar(
+            [i - 0.1],
+            [estimate],
+            yerr=[[estimate - wald[0]], [wald[1] - estimate]],
+            fmt="o",
+            color="C1",
+            capsize=4,
+            label="Wald 95 %" if i == 0 else None,
+        )
+        ends, open_ends = [], []
+        for side, end in zip(SIDES, profile.interval(), strict=True):
+            points = profile.sides[side].points
+            last = points[-1].value if points else profile.estimate
+            open_ends.append(end is None)
+            ends.append(_in_file_unit(profile.name, last if end is None else end))
+        axes.errorbar([i + 0.1], [estimate], yerr=[[estimate - ends[0]], [ends[1] - estimate]],
+                      fmt="s", color="C0", capsize=4,
+                      linestyle="none", label="profile 95 %" if i == 0 else None)  # fmt: skip
+        if any(open_ends):
+            axes.plot([i + 0.1] * 2, ends, ":", color="C3")
+    axes.set_xticks(range(len(chosen)), [group_of(p.name) for p in chosen])
+    axes.set_xlabel("group")
+    axes.set_ylabel(f"{key} [{unit}]")
+    axes.set_title(f"{key} per group: Wald and profile-likelihood intervals", fontsize=9)
+    axes.grid(alpha=0.3)
+    axes.legend(fontsize=8)
+    return save_figure(figure, path)
 
 
 def plot_profile(profile: Profile, path, size=(7.0, 4.5), dpi: int = 100):
@@ -620,7 +754,7 @@ def plot_profile(profile: Profile, path, size=(7.0, 4.5), dpi: int = 100):
     """
     from fdident.analysis.plots import new_figure, save_figure
 
-    unit = SPECS[profile.name].file_unit
+    unit = _unit(profile.name)
     figure = new_figure(size, dpi)
     axes = figure.subplots()
     points = profile.points()
@@ -661,8 +795,9 @@ def plot_profile(profile: Profile, path, size=(7.0, 4.5), dpi: int = 100):
 
 
 def write_profiles(profiles: list[Profile], out_dir) -> list:
-    """Write ``profiles.csv``, ``profile_summary.csv``, ``profile_report.md`` and one PNG per
-    parameter into ``out_dir`` (a staging folder)."""
+    """Write ``profiles.csv``, ``profile_summary.csv``, ``profile_report.md``, one PNG per
+    profiled value and, per per-group parameter, ``profile_groups_<name>.png`` into
+    ``out_dir`` (a staging folder)."""
     from pathlib import Path
 
     out_dir = Path(out_dir)
@@ -673,4 +808,6 @@ def write_profiles(profiles: list[Profile], out_dir) -> list:
     written[2].write_text(report(profiles), encoding="utf-8")
     for profile in profiles:
         written.append(plot_profile(profile, out_dir / f"profile_{profile.name}.png"))
+    for key in dict.fromkeys(parameter_of(p.name) for p in profiles if group_of(p.name)):
+        written.append(plot_groups(profiles, key, out_dir / f"profile_groups_{key}.png"))
     return written

@@ -6,7 +6,6 @@ from __future__ import annotations
 import pytest
 
 from fdident.cli import main
-from fdident.errors import FitError
 from fdident.identify import FitSettings, fit
 from fdident.identify.profile import profile_likelihood
 from fdident.parameters import save_parameters
@@ -75,14 +74,3 @@ def test_a_free_parameter_the_conditions_set_is_refused_before_any_fit(tab1, cli
                  "--profile", "A_BVO", "--out", str(out), "--quiet"])  # fmt: skip
     assert code == 2 and not out.exists()
     assert "conditions.csv" in capsys.readouterr().err
-
-
-def test_per_group_parameters_are_not_profiled_yet(tab1, clicked):
-    traces = clicked[1]
-
-    class PerGroup:  # the two attributes the refusal reads
-        per_group = ["A_BVO"]
-        free = ["A_BVO@g"]
-
-    with pytest.raises(FitError, match="per-group"):
-        profile_likelihood(traces, PerGroup(), ["A_BVO@g"])
