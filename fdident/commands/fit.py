@@ -153,22 +153,55 @@ def _with_conditions(folder, traces, start, args, free, per_group, say, batch):
     conditions = find_conditions(folder, traces.names)
     if conditions is None and not per_group:
         return None
-    if batch or args.multistart or args.compare_options:
-        raise FitError("conditions.csv and --per-group fit one data folder, without "
-                       "--multistart or --compare-options")  # fmt: skip
+    if batch:  # the batch compares dampers value by value; groups differ between folders
+        raise FitError(f"{folder}: conditions.csv and --per-group fit one data folder at a "
+                       "time, not a batch (the batch comparison sets one damper's values "
+                       "against another's, parameter by parameter); fit each folder on its "
+                       "own")  # fmt: skip
     ParameterMapping.build(traces.names, start, free, per_group, conditions)  # refuses early
+    if args.compare_options:  # each reading must use every per-group parameter
+        _check_readings(args.compare_options, _settings_options(args), per_group)
     if conditions is not None:
         say(f"conditions: {conditions.describe()}")
     return partial(_fit_checked, conditions=conditions, per_group=per_group,
                    group_start=group_values(args.params))  # fmt: skip
 
 
+def _check_readings(pairs, options, per_group) -> None:
+    """Refuse a --compare-options reading that leaves out a --per-group parameter or frees
+    one for the comparison (it would be shared and per group at once)."""
+    import itertools
+
+    from fdident.identify.select import parse_candidates
+    from fdident.model.damper import ModelOptions
+
+    candidates = parse_candidates(pairs)
+    for values in itertools.product(*candidates.values()):
+        reading = dict(zip(candidates, values, strict=True))
+        model = ModelOptions.from_mapping({**options, **reading})
+        unused, freed = set(model.unused_parameters()), set(model.compared_free())
+        left = [n for n in per_group if n in unused or n in freed]
+        if left:
+            raise FitError(f"--per-group {','.join(left)}: not in the model, or freed shared "
+                           f"for the comparison, with "
+                           f"{', '.join(f'{k}={v}' for k, v in reading.items())} "
+                           "(--compare-options)", location="--compare-options")  # fmt: skip
+
+
+def _settings_options(args) -> dict:
+    """The model options of the fit's settings (--config, --option)."""
+    return fit_settings_from_args(args).model_options
+
+
 def _run_single(args, request, scheduler, say, fit_function=_fit_checked) -> int:
     from fdident.identify.batch import fit_request
+    from fdident.identify.conditions import fitted_count
 
     traces = request.traces
-    say(f"fitting {len(request.free)} parameters to {len(traces)} runs "
-        f"({', '.join(request.free)})")  # fmt: skip
+    keywords = getattr(fit_function, "keywords", {})  # conditions, per_group (a partial)
+    per_group = keywords.get("per_group") or ()
+    groups = keywords["conditions"].group_names if per_group else ()
+    say(f"fitting {fitted_count(request.free, per_group, groups)} to {len(traces)} runs")
     say(f"{'iter':>5} {'cost':>12} {'constr. viol.':>14} {'step':>10}")
 
     def progress(iteration, cost, violation, step):

@@ -70,10 +70,10 @@ def add_parser(subparsers) -> None:
 
 def run(args) -> int:
     from fdident.identify.conditions import ParameterMapping, fitted_count
+    from fdident.identify.groups import fitted_values, start_values
     from fdident.identify.profile import (
         ProfileSettings,
         check_profiled,
-        fitted_values,
         profile_likelihood,
         write_profiles,
     )
@@ -120,9 +120,7 @@ def run(args) -> int:
             "it; fit first with fdident fit",
             file=args.params,
         )
-    used = getattr(result, "mapping", None)  # a fit with conditions: its start values
-    starts = (dict(zip(used.labels, used.start_values, strict=True)) if used is not None
-              else {n: start[n] for n in result.free})  # fmt: skip
+    starts = start_values(result)  # each group's its own
     values = fitted_values(result)
     moved = max(abs(values[n] / starts[n] - 1) if starts[n] else 0.0 for n in result.free)
     say(f"optimum: cost {result.final_cost:.8g} (largest change from --params {100 * moved:.2g} "

@@ -139,6 +139,7 @@ def fit_request(request: FitRequest, fit_function=fit, *, progress=None, log_fil
     workers, scheduler
         Where the multi-start starts run (:func:`fdident.parallel.run_tasks`).
     """
+    from fdident.identify.groups import group_starts
     from fdident.identify.multistart import multistart
     from fdident.identify.select import compare_readings
 
@@ -150,7 +151,8 @@ def fit_request(request: FitRequest, fit_function=fit, *, progress=None, log_fil
                                      log_file=log_file)  # fmt: skip
         readings = selection.table
         result = selection.best
-        settings, free = result.settings, list(result.free)  # a reading may free more
+        # A reading may free more; after a per-group fit the shared ones are ``free``.
+        settings, free = result.settings, list(getattr(result, "shared", result.free))
         result.provenance["reading_selection"] = {
             "kept": str(readings.iloc[0]["reading"]), "margin": selection.margin(),
             "candidates": [
@@ -168,7 +170,8 @@ def fit_request(request: FitRequest, fit_function=fit, *, progress=None, log_fil
     if request.starts:
         starts = multistart(fit_function, traces, start, free, request.starts, request.seed,
                             request.spread, settings, first=result, message=message,
-                            workers=workers, scheduler=scheduler)  # fmt: skip
+                            workers=workers, scheduler=scheduler,
+                            group_start=group_starts(result))  # fmt: skip
         table = starts.table()
         result = starts.best
         report = request.report(result) + "\n" + starts.report()

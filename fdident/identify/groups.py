@@ -40,6 +40,30 @@ from fdident.units import from_si
 TREND_Z = 1.96
 
 
+def fitted_values(result) -> dict[str, float]:
+    """Every fitted value of ``result`` by the name the fit gives it [SI]: the free
+    parameters, and after a per-group fit ``NAME@GROUP`` for each group's value."""
+    values = getattr(result, "values", None) or {}
+    return {name: float(values[name] if name in values else result.parameters[name])
+            for name in result.free}  # fmt: skip
+
+
+def start_values(result) -> dict[str, float]:
+    """The start of every fitted value of ``result`` [SI] (each group's its own)."""
+    mapping = getattr(result, "mapping", None)
+    if mapping is not None:
+        return dict(zip(mapping.labels, map(float, mapping.start_values), strict=True))
+    return {name: float(result.start[name]) for name in result.free}
+
+
+def group_starts(result) -> dict[str, dict[str, float]] | None:
+    """{group: {parameter: start [SI]}} of a per-group fit (None for any other)."""
+    mapping = getattr(result, "mapping", None)
+    if mapping is None or not mapping.per_group:
+        return None
+    return mapping.by_group(mapping.start_values)
+
+
 def trend_breaks(values, std_errors, z: float = TREND_Z) -> list[bool]:
     """Which of ``values`` (in setting order, with ``std_errors``) break a monotone trend.
 
@@ -341,4 +365,13 @@ def plot_groups(table: pd.DataFrame, names, setting: str | None, path: Path) -> 
     return save_figure(figure, path)
 
 
-__all__ = ["GroupFitResult", "TREND_Z", "parameter_of", "plot_groups", "trend_breaks"]
+__all__ = [
+    "GroupFitResult",
+    "TREND_Z",
+    "fitted_values",
+    "group_starts",
+    "parameter_of",
+    "plot_groups",
+    "start_values",
+    "trend_breaks",
+]

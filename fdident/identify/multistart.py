@@ -5,6 +5,11 @@ declared bounds: log-scaled parameters within a factor ``spread`` of their start
 affine ones within ±(spread − 1)·|start|. A single well-determined optimum shows as optima
 that agree within their confidence intervals; distinct costs point to local minima.
 The starts are independent tasks (:func:`fdident.parallel.run_tasks`).
+
+A fit over a damper's settings (``--per-group``, :mod:`fdident.identify.conditions`) is
+started from boxes around every fitted value, each group's value of a per-group parameter
+within its own box around that group's start (:func:`group_hypercube_starts`); the table and
+report list every fitted value by the fit's name (``A_BVO@click_12``).
 """
 
 from __future__ import annotations
@@ -18,6 +23,8 @@ import pandas as pd
 from scipy.stats import qmc
 
 from fdident.errors import FitError
+from fdident.identify.conditions import parameter_of
+from fdident.identify.groups import fitted_values, start_values
 from fdident.identify.result import FitResult
 from fdident.identify.scaling import ParameterScaling
 from fdident.parameters import SPECS, ParameterSet
@@ -33,17 +40,44 @@ def latin_hypercube_starts(
     scaling: str = "log",
 ) -> list[ParameterSet]:
     """``n`` seeded Latin-hypercube start parameter sets (see the module docstring)."""
+    points = _hypercube(free, [start[k] for k in free], n, seed, spread, scaling)
+    return [start.replace(**dict(zip(free, values, strict=True))) for values in points]
+
+
+def group_hypercube_starts(start: ParameterSet, free: list[str], group_start: dict, n: int,
+                           seed: int = 0, spread: float = 2.0, scaling: str = "log",
+                           ) -> list[tuple[ParameterSet, dict]]:  # fmt: skip
+    """``n`` seeded Latin-hypercube starts of a per-group fit: (the shared start set, its
+    {group: {parameter: SI value}}), the box around every fitted value (module docstring)."""
+    per = [(group, name) for group, values in group_start.items() for name in values]
+    keys = [*free, *(name for _, name in per)]
+    values = [*(start[k] for k in free), *(group_start[g][k] for g, k in per)]
+    out = []
+    for point in _hypercube(keys, values, n, seed, spread, scaling):
+        groups: dict[str, dict[str, float]] = {group: {} for group in group_start}
+        for (group, name), value in zip(per, point[len(free) :], strict=True):
+            groups[group][name] = float(value)
+        out.append((start.replace(**dict(zip(free, point[: len(free)], strict=True))), groups))
+    return out
+
+
+def _hypercube(keys, values, n, seed, spread, scaling) -> list[list[float]]:
+    """``n`` Latin-hypercube points [SI] in the box around ``values`` of parameters ``keys``
+    (a key may repeat: one box per entry)."""
     if n < 1:
         raise FitError(f"the number of starts must be >= 1, got {n}")
     if not spread > 1:
         raise FitError(f"the start spread must be a factor > 1, got {spread}")
-    box = ParameterScaling.build(free, start, scaling)
+    parts = [ParameterScaling.build([k], ParameterSet({k: v}), scaling)
+             for k, v in zip(keys, values, strict=True)]  # fmt: skip
+    box = ParameterScaling(tuple(keys), tuple(float(v) for v in values),
+                           tuple(p.kinds[0] for p in parts),
+                           tuple(p.scales[0] for p in parts))  # fmt: skip
     low, high = box.bounds()
     half = np.array([math.log(spread) if k == "log" else spread - 1.0 for k in box.kinds])
     low, high = np.maximum(low, -half), np.minimum(high, half)
-    unit = qmc.LatinHypercube(d=len(free), seed=seed).random(n)
-    return [start.replace(**dict(zip(free, box.to_physical(low + u * (high - low)), strict=True)))
-            for u in unit]  # fmt: skip
+    unit = qmc.LatinHypercube(d=len(keys), seed=seed).random(n)
+    return [box.to_physical(low + u * (high - low)) for u in unit]
 
 
 @dataclass
@@ -69,10 +103,11 @@ class MultiStart:
         for label, r in zip(self.labels, self.results, strict=True):
             row = {"start": label, "converged": r.success, "status": r.status,
                    "iterations": r.iterations, "final_cost": r.final_cost}  # fmt: skip
+            starts, values = start_values(r), fitted_values(r)
             for name in r.free:
-                unit = SPECS[name].file_unit
-                row[f"{name}_start [{unit}]"] = from_si(r.start[name], unit)
-                row[f"{name} [{unit}]"] = from_si(r.parameters[name], unit)
+                unit = SPECS[parameter_of(name)].file_unit
+                row[f"{name}_start [{unit}]"] = from_si(starts[name], unit)
+                row[f"{name} [{unit}]"] = from_si(values[name], unit)
             rows.append(row)
         return pd.DataFrame(rows)
 
@@ -81,7 +116,8 @@ class MultiStart:
         inside the best fit's 95 % interval."""
         best, out = self.best, {}
         for name in best.free:
-            values = [r.parameters[name] for r in self.converged] or [best.parameters[name]]
+            values = [fitted_values(r)[name] for r in self.converged] or [
+                fitted_values(best)[name]]  # fmt: skip
             low, high = best.ci95[name]
             out[name] = (min(values), max(values), all(low <= v <= high for v in values))
         return out
@@ -96,9 +132,10 @@ class MultiStart:
         lines += ["", "| parameter | unit | smallest optimum | largest optimum | spread | "
                   "all inside the best 95 % CI |", "|---|---|---|---|---|---|"]  # fmt: skip
         best, agreement = self.best, self.agreement()
+        fitted = fitted_values(best)
         for name, (low, high, inside) in agreement.items():
-            unit = SPECS[name].file_unit
-            spread = (high - low) / abs(best.parameters[name]) if best.parameters[name] else 0.0
+            unit = SPECS[parameter_of(name)].file_unit
+            spread = (high - low) / abs(fitted[name]) if fitted[name] else 0.0
             lines.append(f"| {name} | {unit} | {from_si(low, unit):.5g} | "
                          f"{from_si(high, unit):.5g} | {100 * spread:.2g} % | "
                          f"{'yes' if inside else '**no**'} |")  # fmt: skip
@@ -124,6 +161,7 @@ def multistart(
     message=None,
     workers: int = 1,
     scheduler=None,
+    group_start: dict | None = None,
     **fit_options,
 ) -> MultiStart:
     """Fit from ``n`` Latin-hypercube starts (plus ``first``, a fit already made from
@@ -147,13 +185,20 @@ def multistart(
         independent task, so the results are the same serially, on a process pool or on a
         Dask cluster. Anything but ``workers=1`` without a scheduler needs a picklable
         ``fit_function`` (a module-level function) and ``fit_options``.
+    group_start
+        {group: {parameter: SI value}}: the per-group starts of a per-group fit (the centre
+        of each group's box, :func:`group_hypercube_starts`); each start's own go to
+        ``fit_function`` as ``group_start``.
     **fit_options
         Passed to every ``fit_function`` call.
     """
     from fdident.parallel import run_tasks
 
     scaling = getattr(settings, "scaling", "log")
-    starts = latin_hypercube_starts(start, free, n, seed, spread, scaling)
+    if group_start:
+        starts = group_hypercube_starts(start, free, group_start, n, seed, spread, scaling)
+    else:
+        starts = latin_hypercube_starts(start, free, n, seed, spread, scaling)
     results, labels = ([first], ["given"]) if first is not None else ([], [])
 
     def report(done, total, index, result):
@@ -169,5 +214,9 @@ def multistart(
 
 
 def _fit_from(fit_function, traces, free, settings, fit_options, start) -> FitResult:
-    """One multi-start task: the fit from ``start`` (module level, so that it pickles)."""
+    """One multi-start task: the fit from ``start`` (a parameter set, or one with its
+    per-group starts; module level, so that it pickles)."""
+    if isinstance(start, tuple):
+        start, groups = start
+        return fit_function(traces, start, free, settings, group_start=groups, **fit_options)
     return fit_function(traces, start, free, settings, **fit_options)

@@ -291,13 +291,8 @@ class ShootingProblem:
 
     def _evaluate(self, w: np.ndarray, jacobian: bool):
         L = self.samples_per_interval
-        n_x, n_f = self.model.n_states, self.n_free
+        n_x = self.model.n_states
         theta = w[self.index_theta]
-        if jacobian and not self.mapping.is_plain:
-            raise FitError(
-                "the lifted multiple-shooting problem (solver: ipopt) does not take "
-                "per-run conditions or per-group parameters: use trust-region"
-            )
         vectors, run_vector = self.run_parameter_values(theta)
         nodes = w[self.index_nodes].reshape(n_x, self.n_nodes, order="F")
         node_runs = np.repeat(np.arange(len(self.layouts)), [lay.n_nodes for lay in self.layouts])
@@ -320,14 +315,20 @@ class ShootingProblem:
         )
         force = force.ravel()
         dfdx = dfdx.reshape(self.n_residuals, n_x)  # rows of the mapped (1 x n_x) blocks
-        dfdp = dfdp.reshape(self.n_residuals, n_f)
+        dfdp = dfdp.reshape(self.n_residuals, len(self.mapping.model_free))
         df = np.einsum("ri,ird->rd", dfdx, sens[:, self._residual_columns, :])
         scale = self.force_scale
+        # The sensitivities are to the model's parameters; each goes to the fitted value that
+        # sets it for the run of the row (ParameterMapping.expand; the plain fit: the same).
+        pair_runs = node_runs[self._pairs]
+        end_theta = self._expand(end_sens[:, :, n_x:], pair_runs)  # (P, n_x, n_free)
         values = [
             np.ones((len(self._pairs), n_x)),
             -end_sens[:, :, :n_x],
-            -end_sens[:, :, n_x:] * slope,
-            (df[:, n_x:] + dfdp) * slope * (weight / scale)[:, None],
+            -end_theta * slope,
+            self.mapping.expand(df[:, n_x:] + dfdp, self._residual_runs)
+            * slope
+            * (weight / scale)[:, None],
             df[:, :n_x] * (weight / scale)[:, None],
             -np.ones(self.n_residuals),
         ]
@@ -337,6 +338,12 @@ class ShootingProblem:
         residual = weight * (force + offsets - self._measured) / scale - w[self.index_e]
         g = np.concatenate([continuity.ravel(order="F"), residual])
         return g, values, float(newton.max())
+
+    def _expand(self, rows: np.ndarray, rows_run: np.ndarray) -> np.ndarray:
+        """``rows`` (R, m, len(model_free)) of runs ``rows_run`` (R,) -> (R, m, n_free)."""
+        n_rows, m, n_model = rows.shape
+        flat = self.mapping.expand(rows.reshape(n_rows * m, n_model), np.repeat(rows_run, m))
+        return flat.reshape(n_rows, m, self.n_free)
 
     def jacobian(self, w: np.ndarray) -> sp.csc_matrix:
         """∂g/∂w at ``w`` as a sparse matrix."""

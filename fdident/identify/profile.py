@@ -53,6 +53,7 @@ from scipy import stats
 
 from fdident.errors import ConfigError, FdidentError, FitError
 from fdident.identify.conditions import GROUP_SEPARATOR, label, parameter_of
+from fdident.identify.groups import fitted_values
 from fdident.identify.scaling import ParameterScaling
 from fdident.parameters import SPECS, ParameterSet
 from fdident.units import from_si
@@ -483,14 +484,6 @@ def profile_likelihood(
         _check(profile)
         profiles.append(profile)
     return profiles
-
-
-def fitted_values(result) -> dict[str, float]:
-    """Every fitted value of ``result`` by the name the fit gives it [SI]: the free
-    parameters, and after a per-group fit ``NAME@GROUP`` for each group's value."""
-    values = getattr(result, "values", None) or {}
-    return {name: float(values[name] if name in values else result.parameters[name])
-            for name in result.free}  # fmt: skip
 
 
 def resolve_profiled(names: list[str], fitted: list[str], per_group=()) -> list[str]:

@@ -124,7 +124,8 @@ def compare_readings(fit, traces, start, free, settings, candidates: dict[str, l
             chi2 += float(np.sum((r / sigma[name]) ** 2))
             deviance += r.size * math.log(max(float(np.mean(r**2)), 1e-300))
             n += r.size
-        k = len(free_here) + len(result.offsets) + len(result.fitted_traces)
+        # Every fitted value counts (a per-group parameter once per group).
+        k = len(result.free) + len(result.offsets) + len(result.fitted_traces)
         ratio = result.adequacy.ratio if result.adequacy is not None else math.nan
         results.append(result)
         rows.append({"reading": label, "converged": result.success, "cost": result.final_cost,

@@ -221,9 +221,6 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
 
         mapping = ParameterMapping.build([r.name for r in runs], start, free, per_group,
                                          conditions, group_start)  # fmt: skip
-        if not mapping.is_plain and settings.solver != "trust-region":
-            raise FitError(f"solver {settings.solver!r} does not take per-run conditions or "
-                           "per-group parameters; use solver: trust-region")  # fmt: skip
     problem = ShootingProblem(runs, start, free, settings, progress=say, mapping=mapping)
     noise = None
     if settings.noise_weights:  # per-run weights from the force noise, then σ_eff at the fit

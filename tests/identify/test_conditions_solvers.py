@@ -1,0 +1,193 @@
+"""A fit over settings by every solver and driver: gauss-newton, ipopt, multi-start and the
+reading comparison reach the trust region's optimum; a batch refuses conditions.
+
+The small programme (2 clicker settings, each its own bleed area, 2 runs each at two gas
+charges), g_PVR shared and A_BVO per group, from 30 % off.
+
+Tolerance of "the same optimum": every fitted value within SAME_SE of its standard error and
+the cost within SAME_COST (relative). The solvers stop on their own tests (trust region:
+relative changes below 1e-8; gauss-newton and ipopt: tol 1e-6 on the promised relative
+decrease), so their costs may differ by about 1e-6 of the cost; Δ(2·NLL) = 2·Δcost/s² is
+then about 1e-3 and a value can sit some 0.03 SE away. Measured: 0.002 SE and 1.2e-7.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from fdident.cli import main
+from fdident.identify import FitSettings, fit
+from fdident.identify.conditions import ParameterMapping, parameter_of
+from fdident.identify.problem import ShootingProblem
+from fdident.parameters import SPECS, save_parameters
+from fdident.plan import TestPlan
+from fdident.rig import write_measurements
+from fdident.rig.conditions import CONDITIONS_FILE, read_conditions
+from fdident.synth_groups import conditions_text, synthesize_programme
+from fdident.units import to_si
+
+PSI = 6894.757293168361
+GROUPS = {"click_1": {"A_BVO": 0.35e-6}, "click_2": {"A_BVO": 0.7e-6}}
+CHARGES = [{"p_g0": 50 * PSI}, {"p_g0": 150 * PSI}]
+GROUP_START = {"click_1": {"A_BVO": 0.7 * 0.35e-6}, "click_2": {"A_BVO": 1.3 * 0.7e-6}}
+SAME_SE = 0.05
+SAME_COST = 1e-6
+
+
+@pytest.fixture(scope="module")
+def programme(fd_truth, tmp_path_factory):
+    plan = TestPlan.grid([6.0, 12.0], [0.3], name="small")
+    traces, rows = synthesize_programme(fd_truth, plan, GROUPS, CHARGES, noise=0.01, seed=5,
+                                        cycles=2)  # fmt: skip
+    folder = tmp_path_factory.mktemp("groups") / "data"
+    write_measurements(traces, folder, "# Synthetic (fdident synth_groups)\n", {"synthetic": True})
+    (folder / CONDITIONS_FILE).write_text(conditions_text(rows, {"p_g0": "psi"}),
+                                          encoding="utf-8")  # fmt: skip
+    return folder, traces, read_conditions(folder / CONDITIONS_FILE, traces.names)
+
+
+@pytest.fixture(scope="module")
+def start(fd_truth):
+    return fd_truth.replace(g_PVR=1.3 * fd_truth["g_PVR"])
+
+
+@pytest.fixture(scope="module")
+def trust_region(programme, start):
+    _, traces, conditions = programme
+    result = fit(traces, start, ["g_PVR"], FitSettings(), conditions=conditions,
+                 per_group=["A_BVO"], group_start=GROUP_START)  # fmt: skip
+    assert result.success, result.status
+    return result
+
+
+def same_optimum(result, reference, values=None):
+    values = result.values if values is None else values
+    assert set(values) == set(reference.values)
+    for name, value in values.items():
+        z = (value - reference.values[name]) / reference.std_error[name]
+        assert abs(z) < SAME_SE, (name, z)
+    assert abs(result.final_cost / reference.final_cost - 1) < SAME_COST
+
+
+def test_the_lifted_jacobian_routes_each_groups_column(programme, fd_truth):
+    """The lifted problem's θ columns against central differences of its constraints."""
+    _, traces, conditions = programme
+    mapping = ParameterMapping.build(traces.names, fd_truth, ["g_PVR"], ["A_BVO"], conditions)
+    problem = ShootingProblem(list(traces), fd_truth, ["g_PVR"], FitSettings(), mapping=mapping)
+    w = problem.initial_guess(np.array([0.05, -0.1, 0.1]))
+    problem.bounds(w)
+    w[problem.index_nodes] *= 1.001  # off the simulated path: gaps open, nodes matter
+    jac = problem.jacobian(w).toarray()
+    for column in range(problem.n_free):
+        up, down = w.copy(), w.copy()
+        up[column] += 1e-6
+        down[column] -= 1e-6
+        finite = (problem.evaluate(up, jacobian=False)[0]
+                  - problem.evaluate(down, jacobian=False)[0]) / 2e-6  # fmt: skip
+        assert np.max(np.abs(finite - jac[:, column])) <= 1e-5 * max(1.0, np.abs(finite).max())
+    # A group's column is zero on the other group's residual rows.
+    rows = problem.n_continuity + np.arange(problem.n_residuals)
+    run_group = [conditions.group_of(name) for name in traces.names]
+    for column, group in ((1, "click_1"), (2, "click_2")):
+        other = [run_group[r] != group for r in problem._residual_runs]
+        assert np.all(jac[rows[other], column] == 0.0)
+        assert np.max(np.abs(jac[rows[~np.array(other)], column])) > 1.0
+
+
+@pytest.mark.parametrize("solver", ["gauss-newton", "ipopt"])
+def test_the_lifted_solvers_reach_the_trust_regions_optimum(solver, programme, start,
+                                                            trust_region):  # fmt: skip
+    _, traces, conditions = programme
+    result = fit(traces, start, ["g_PVR"], FitSettings(solver=solver), conditions=conditions,
+                 per_group=["A_BVO"], group_start=GROUP_START)  # fmt: skip
+    assert result.success, result.status
+    assert type(result) is type(trust_region)
+    same_optimum(result, trust_region)
+    for name, value in result.values.items():  # it moved from 30 % off
+        assert abs(value / result.mapping.start_values[result.free.index(name)] - 1) > 0.2
+
+
+def doc_values(path):
+    doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    entry = doc["parameters"]["g_PVR"]
+    values = {"g_PVR": to_si(entry["value"], entry["unit"])}
+    for group, values_of in doc["groups"].items():
+        entry = values_of["parameters"]["A_BVO"]
+        values[f"A_BVO@{group}"] = to_si(entry["value"], entry["unit"])
+    return doc, values
+
+
+def start_file(start, tmp_path):
+    path = save_parameters(start, tmp_path / "start.yaml")
+    doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    doc["groups"] = {g: {"parameters": {"A_BVO": {"value": v["A_BVO"] * 1e6, "unit": "mm^2"}}}
+                     for g, v in GROUP_START.items()}  # fmt: skip
+    path.write_text(yaml.safe_dump(doc), encoding="utf-8")
+    return path
+
+
+def test_multistart_spreads_every_groups_value(programme, start, trust_region, tmp_path):
+    folder = programme[0]
+    out = tmp_path / "multi"
+    code = main(["fit", str(folder), "--params", str(start_file(start, tmp_path)), "--free",
+                 "g_PVR", "--per-group", "A_BVO", "--multistart", "2", "--no-heatmap",
+                 "--out", str(out), "--quiet"])  # fmt: skip
+    assert code == 0
+    table = pd.read_csv(out / "multistart.csv")
+    assert table["converged"].all()
+    starts = table["A_BVO@click_1_start [mm^2]"].tolist()
+    assert starts[0] == pytest.approx(0.7 * 0.35) and len(set(starts)) == 3  # each its own
+    assert set(table["A_BVO@click_2_start [mm^2]"].tolist()[1:]) != {1.3 * 0.7}
+    for _, row in table.iterrows():  # every start at the one optimum
+        for name in trust_region.free:
+            unit = SPECS[parameter_of(name)].file_unit
+            z = to_si(row[f"{name} [{unit}]"], unit) - trust_region.values[name]
+            assert abs(z / trust_region.std_error[name]) < SAME_SE, (row["start"], name)
+    assert "## Multi-start" in (out / "fit_report.md").read_text(encoding="utf-8")
+
+
+def test_compare_options_with_per_group_values(programme, start, trust_region, tmp_path,
+                                               capsys):  # fmt: skip
+    folder = programme[0]
+    params = start_file(start, tmp_path)
+    out = tmp_path / "readings"
+    code = main(["fit", str(folder), "--params", str(params), "--free", "g_PVR", "--per-group",
+                 "A_BVO", "--compare-options", "accumulator_reference=absolute,compression",
+                 "--no-heatmap", "--out", str(out), "--quiet"])  # fmt: skip
+    assert code == 0
+    readings = pd.read_csv(out / "compare_options.csv")
+    assert readings["reading"][0] == "accumulator_reference=absolute"  # the truth's reading
+    # k: 3 fitted values (1 shared + 1 per group x 2 groups), 4 offsets, 4 noise levels.
+    assert set(readings["k"]) == {11}
+    doc, values = doc_values(out / "fitted.yaml")
+    assert doc["fit"]["free"] == ["g_PVR", "A_BVO@click_1", "A_BVO@click_2"]
+    for name, value in values.items():
+        z = (value - trust_region.values[name]) / trust_region.std_error[name]
+        assert abs(z) < SAME_SE, (name, z)
+    # A reading without a per-group parameter (friction=none has no F_c), or one that frees it
+    # shared for the comparison (friction=coulomb), is refused before anything is fitted.
+    capsys.readouterr()
+    bad = tmp_path / "bad"
+    code = main(["fit", str(folder), "--params", str(params), "--free", "g_PVR", "--per-group",
+                 "F_c", "--compare-options", "friction=none,coulomb", "--out", str(bad),
+                 "--quiet"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and not bad.exists(), err
+    assert "--per-group F_c" in err and "friction=none" in err
+
+
+def test_a_batch_refuses_conditions_and_writes_nothing(programme, start, tmp_path, capsys):
+    """A damper with a conditions.csv beside a plain one: refused, naming the folder."""
+    folder, traces, _ = programme
+    plain = tmp_path / "plain"
+    write_measurements(traces, plain, "# Synthetic\n", {"synthetic": True})
+    params = save_parameters(start, tmp_path / "start.yaml")
+    out = tmp_path / "batch"
+    code = main(["fit", str(plain), str(folder), "--params", str(params), "--free", "g_PVR",
+                 "--out", str(out), "--quiet"])  # fmt: skip
+    assert code == 2 and not out.exists()
+    err = capsys.readouterr().err
+    assert "not a batch" in err and str(folder) in err
