@@ -242,6 +242,9 @@ class GroupFitResult(FitResult):
                     "value": from_si(self.values[lab], unit), "unit": unit,
                     "std_error": from_si(self.std_error[lab], unit),
                     "ci95": [from_si(v, unit) for v in self.ci95[lab]],
+                    "method": self.interval_method,
+                    "intervals": {m: [from_si(v, unit) for v in ci[lab]]
+                                  for m, ci in self.intervals.items() if lab in ci},
                     "start": from_si(self.mapping.start_values[self.free.index(lab)], unit),
                 }  # fmt: skip
             groups[group] = {
@@ -284,7 +287,8 @@ class GroupFitResult(FitResult):
             table = self.group_table()
             lines += ["", "## Per-group parameters", "",
                       f"Groups in the order of {setting or 'the conditions table'}; "
-                      "95 % Wald intervals; 'breaks trend': outside its neighbours' range by "
+                      f"95 % intervals: **{self.interval_method}** ({self.method_reason()}), "
+                      "as for the shared values; 'breaks trend': outside its neighbours' range by "
                       f"more than {TREND_Z} combined standard errors "
                       "(fdident.identify.groups.trend_breaks).", ""]  # fmt: skip
             head = ["group", "runs", *([setting] if setting else [])]
@@ -320,6 +324,22 @@ class GroupFitResult(FitResult):
             for name, row in zip(self.free, self.correlation, strict=True):
                 lines.append(f"| {name} | " + " | ".join(f"{c:+.2f}" for c in row) + " |")
         return text + "\n".join(lines) + "\n"
+
+    def profile_section(self, measurements=None, fit_dir=None) -> list[str]:
+        """The plain report's ``fdident profile`` command, with ``--per-group`` and every
+        group's value of each per-group parameter to profile."""
+        lines = FitResult.profile_section(self, measurements, fit_dir)
+        if not self.per_group:
+            return lines
+        names = ",".join(self.per_group)
+        out = []
+        for line in lines:
+            if line.lstrip().startswith("fdident profile "):
+                head, _, tail = line.partition(" --profile ")
+                profiled, _, rest = tail.partition(" ")
+                line = f"{head} --per-group {names} --profile {profiled},{names} {rest}"
+            out.append(line)
+        return out
 
     def write_outputs(self, folder: str | Path) -> list[Path]:
         """``groups.csv`` and ``groups.png`` (each per-group value against the setting)."""
