@@ -106,7 +106,9 @@ def test_per_group_errors_lie_between_known_shared_values_and_separate_fits(swee
     about 7 min for both variants under load): separate / joint 1.06, 1.13, 1.28, 1.54 for
     click_1..4 (conventional) and 1.04, 1.05, 1.05, 1.07 (FD); floor / joint 0.99, 0.95,
     0.89, 0.83 and 1.003, 0.98, 0.97, 0.98 (the 2 % margin is the scatter of s² between
-    fits of different data).
+    fits of different data). No other 12-run plan tried does better than 1.50 for the
+    smallest setting in the linearisation at the truth (benchmarks/conditions_plans.py,
+    benchmarks/results/conditions_plans.md), so the plan stays.
     """
     variant, truth, _, _, joint, separate, floor = sweep
 
