@@ -125,46 +125,41 @@ def run(args) -> int:
     names = batch_names(args.measurements)
     say = progress_printer(args.quiet)
     per_group = [n.strip() for n in args.per_group.split(",") if n.strip()]
-    requests, fit_function = [], _fit_checked
+    requests = []
     for name, folder in zip(names, args.measurements, strict=True):  # every folder read first
         traces = read_measurements(folder, stroke=stroke_amplitude(start))
-        fit_function = _with_conditions(folder, traces, start, args, free, per_group, say,
-                                        len(names) > 1) or fit_function  # fmt: skip
+        options = _with_conditions(folder, traces, start, args, free, per_group,
+                                   say if len(names) == 1 else None)  # fmt: skip
         for warning in traces.warnings:
             say(f"warning: {name + ': ' if len(names) > 1 else ''}{warning}")
         out_dir = args.out if len(names) == 1 else args.out / name  # where _run_* write it
         requests.append(FitRequest(name, traces, start, free, settings, candidates,
                                    args.multistart, args.seed, args.spread,
-                                   measurements=folder, out_dir=out_dir))  # fmt: skip
+                                   measurements=folder, out_dir=out_dir,
+                                   fit_options=options))  # fmt: skip
     if len(requests) > 1:
         return _run_batch(args, requests, scheduler, say)
-    return _run_single(args, requests[0], scheduler, say, fit_function)
+    return _run_single(args, requests[0], scheduler, say)
 
 
-def _with_conditions(folder, traces, start, args, free, per_group, say, batch):
-    """The fit function with the folder's ``conditions.csv`` and ``--per-group`` (None when
-    there are neither); every refusal comes before anything is fitted or written."""
-    from functools import partial
-
+def _with_conditions(folder, traces, start, args, free, per_group, say):
+    """The fit options of one data folder: its own ``conditions.csv`` and ``--per-group``
+    (empty when there are neither); every refusal comes before anything is fitted or
+    written. ``say`` (None in a batch) reports the conditions."""
     from fdident.identify.conditions import ParameterMapping
     from fdident.parameter_groups import group_values
     from fdident.rig.conditions import find_conditions
 
     conditions = find_conditions(folder, traces.names)
     if conditions is None and not per_group:
-        return None
-    if batch:  # the batch compares dampers value by value; groups differ between folders
-        raise FitError(f"{folder}: conditions.csv and --per-group fit one data folder at a "
-                       "time, not a batch (the batch comparison sets one damper's values "
-                       "against another's, parameter by parameter); fit each folder on its "
-                       "own")  # fmt: skip
+        return {}
     ParameterMapping.build(traces.names, start, free, per_group, conditions)  # refuses early
     if args.compare_options:  # each reading must use every per-group parameter
         _check_readings(args.compare_options, _settings_options(args), per_group)
-    if conditions is not None:
+    if conditions is not None and say is not None:
         say(f"conditions: {conditions.describe()}")
-    return partial(_fit_checked, conditions=conditions, per_group=per_group,
-                   group_start=group_values(args.params))  # fmt: skip
+    return {"conditions": conditions, "per_group": per_group,
+            "group_start": group_values(args.params)}  # fmt: skip
 
 
 def _check_readings(pairs, options, per_group) -> None:
@@ -193,14 +188,13 @@ def _settings_options(args) -> dict:
     return fit_settings_from_args(args).model_options
 
 
-def _run_single(args, request, scheduler, say, fit_function=_fit_checked) -> int:
+def _run_single(args, request, scheduler, say) -> int:
     from fdident.identify.batch import fit_request
     from fdident.identify.conditions import fitted_count
 
     traces = request.traces
-    keywords = getattr(fit_function, "keywords", {})  # conditions, per_group (a partial)
-    per_group = keywords.get("per_group") or ()
-    groups = keywords["conditions"].group_names if per_group else ()
+    per_group = request.fit_options.get("per_group") or ()
+    groups = request.fit_options["conditions"].group_names if per_group else ()
     say(f"fitting {fitted_count(request.free, per_group, groups)} to {len(traces)} runs")
     say(f"{'iter':>5} {'cost':>12} {'constr. viol.':>14} {'step':>10}")
 
@@ -208,7 +202,7 @@ def _run_single(args, request, scheduler, say, fit_function=_fit_checked) -> int
         say(f"{iteration:5d} {cost:12.6g} {violation:14.3g} {step:10.3g}")
 
     with staged_output(args.out) as staging:
-        outcome = fit_request(request, fit_function, progress=progress,
+        outcome = fit_request(request, _fit_checked, progress=progress,
                               log_file=staging / "fit.log", message=say, workers=args.workers,
                               scheduler=scheduler)  # fmt: skip
         if args.bootstrap and outcome.result.success:

@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 import tempfile
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +42,8 @@ import pandas as pd
 from scipy.stats import chi2, norm
 
 from fdident.errors import ConfigError
+from fdident.identify.conditions import parameter_of
+from fdident.identify.groups import fitted_values, start_values
 from fdident.identify.result import FitResult
 from fdident.identify.scaling import ParameterScaling
 from fdident.identify.solve import FitSettings, fit
@@ -75,6 +78,10 @@ class FitRequest:
         The data folder (default: the one the traces were read from) and the folder the
         fit's outputs go to: the paths of the ``fdident profile`` command that
         ``fit_report.md`` suggests (placeholders where unknown).
+    fit_options
+        Passed to every fit of this data set: its ``conditions`` (its own
+        ``conditions.csv``), ``per_group`` and ``group_start``
+        (:func:`fdident.identify.solve.fit`); empty for a plain fit.
     """
 
     name: str
@@ -88,6 +95,7 @@ class FitRequest:
     spread: float = 2.0
     measurements: Path | None = None
     out_dir: Path | None = None
+    fit_options: dict = field(default_factory=dict)
 
     def report(self, result: FitResult) -> str:
         """``fit_report.md`` of ``result``, its profile command with this data set's paths."""
@@ -145,6 +153,8 @@ def fit_request(request: FitRequest, fit_function=fit, *, progress=None, log_fil
 
     traces, start, free = request.traces, request.start, request.free
     settings, readings, table = request.settings, None, None
+    if request.fit_options:  # the data set's conditions, per-group parameters and starts
+        fit_function = partial(fit_function, **request.fit_options)
     if request.candidates:
         selection = compare_readings(fit_function, traces, start, free, settings,
                                      request.candidates, message=message, progress=progress,
@@ -298,12 +308,16 @@ class BatchComparison:
                   "damper's deviation from the other dampers, in units of what its standard "
                   "error and their spread explain.", ""]  # fmt: skip
         lines += ["| damper | converged | " + " | ".join(
-            f"{name} [{SPECS[name].file_unit}]" for name in self.summary["parameter"]) + " |",
+            f"{name} [{SPECS[parameter_of(name)].file_unit}]"
+            for name in self.summary["parameter"]) + " |",
             "|---|---|" + "---|" * len(self.summary)]  # fmt: skip
         for damper in dampers:
             rows = self.table[self.table["damper"] == damper].set_index("parameter")
             cells = []
             for name in self.summary["parameter"]:
+                if name not in rows.index:  # a group this damper was not tested at
+                    cells.append("-")
+                    continue
                 r = rows.loc[name]
                 cell = f"{r['value']:.5g} [{r['ci_low']:.5g}, {r['ci_high']:.5g}]"
                 if math.isfinite(r["z"]):
@@ -356,18 +370,22 @@ def compare_batch(results: dict[str, FitResult]) -> BatchComparison:
         Damper name -> its fit, all with the same free parameters.
     """
     names = list(results)
-    free = list(results[names[0]].free) if names else []
+    # Every fitted value of any damper (after per-group fits, A_BVO@click_12 of each group
+    # there is), each compared over the dampers that fitted it.
+    free = list(dict.fromkeys(p for n in names for p in results[n].free))
+    values = {n: fitted_values(results[n]) for n in names}
+    has = {p: [n for n in names if p in values[n]] for p in free}
     not_converged = [n for n in names if not results[n].success]
-    usable = {p: [n for n in names if _comparable(results[n], p)] for p in free}
+    usable = {p: [n for n in has[p] if _comparable(results[n], p)] for p in free}
     threshold = z_threshold(sum(len(v) for v in usable.values() if len(v) >= 3))
     rows, summary = [], []
     for p in free:
-        unit = SPECS[p].file_unit
-        log = all(_log_scaled(results[n], p) for n in names)
+        unit = SPECS[parameter_of(p)].file_unit
+        log = all(_log_scaled(results[n], p) for n in has[p])
         stats = _parameter_statistics(results, p, usable[p], log)
         z = dict(zip(usable[p], stats["z"], strict=True))
         flagged = [n for n in usable[p] if abs(z[n]) > threshold]
-        converged = [from_si(results[n].parameters[p], unit) for n in names if results[n].success]
+        converged = [from_si(values[n][p], unit) for n in has[p] if results[n].success]
         batch = {
             "scale": "log" if log else "linear",
             "batch_mean": float(np.mean(converged)) if converged else math.nan,
@@ -377,12 +395,12 @@ def compare_batch(results: dict[str, FitResult]) -> BatchComparison:
             "q": stats["q"],
             "q_p_value": stats["p_value"],
         }
-        for n in names:
+        for n in has[p]:
             r = results[n]
             low, high = r.ci95[p]
             rows.append({
                 "damper": n, "converged": bool(r.success), "status": r.status,
-                "parameter": p, "unit": unit, "value": from_si(r.parameters[p], unit),
+                "parameter": p, "unit": unit, "value": from_si(values[n][p], unit),
                 "std_error": from_si(r.std_error[p], unit), "ci_low": from_si(low, unit),
                 "ci_high": from_si(high, unit), "compared": n in usable[p],
                 "z": float(z.get(n, math.nan)), "flagged": n in flagged, **batch,
@@ -399,7 +417,7 @@ def compare_batch(results: dict[str, FitResult]) -> BatchComparison:
 
 def _comparable(result: FitResult, name: str) -> bool:
     """A converged fit with a finite, positive standard error of ``name``."""
-    se = result.std_error[name]
+    se = result.std_error.get(name, math.nan)
     return bool(result.success) and math.isfinite(se) and se > 0
 
 
@@ -409,7 +427,7 @@ def _parameter_statistics(results, name: str, usable: list[str], log: bool) -> d
     if not usable:
         return {"weighted_mean": math.nan, "q": math.nan, "dof": 0, "p_value": math.nan,
                 "tau": math.nan, "i2": math.nan, "z": []}  # fmt: skip
-    values = np.array([results[n].parameters[name] for n in usable])
+    values = np.array([fitted_values(results[n])[name] for n in usable])
     errors = np.array([results[n].std_error[name] for n in usable])
     # Log scale: y = ln p, SE_y = SE_p / p (the fit's SE is slope · SE_θ with slope p).
     stats = consistency(np.log(values), errors / values) if log else consistency(values, errors)
@@ -421,8 +439,9 @@ def _parameter_statistics(results, name: str, usable: list[str], log: bool) -> d
 def _log_scaled(result: FitResult, name: str) -> bool:
     """Whether the fit varied ``name`` on the log scale (its CI is symmetric in ln p)."""
     kind = getattr(result.settings, "scaling", "log")
-    box = ParameterScaling.build(list(result.free), result.start, kind)
-    return box.kinds[box.names.index(name)] == "log" and result.parameters[name] > 0
+    key, start = parameter_of(name), start_values(result)[name]
+    box = ParameterScaling.build([key], ParameterSet({key: start}), kind)
+    return box.kinds[0] == "log" and fitted_values(result)[name] > 0
 
 
 def batch_names(folders) -> list[str]:

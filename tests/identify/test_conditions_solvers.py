@@ -1,5 +1,6 @@
-"""A fit over settings by every solver and driver: gauss-newton, ipopt, multi-start and the
-reading comparison reach the trust region's optimum; a batch refuses conditions.
+"""A fit over settings by every solver and driver: gauss-newton, ipopt, multi-start, the
+reading comparison and a batch (each folder with its own conditions.csv) reach the trust
+region's optimum.
 
 The small programme (2 clicker settings, each its own bleed area, 2 runs each at two gas
 charges), g_PVR shared and A_BVO per group, from 30 % off.
@@ -179,15 +180,51 @@ def test_compare_options_with_per_group_values(programme, start, trust_region, t
     assert "--per-group F_c" in err and "friction=none" in err
 
 
-def test_a_batch_refuses_conditions_and_writes_nothing(programme, start, tmp_path, capsys):
-    """A damper with a conditions.csv beside a plain one: refused, naming the folder."""
+def test_a_batch_fits_each_folder_with_its_own_conditions(programme, start, trust_region,
+                                                          tmp_path):  # fmt: skip
+    """Two dampers, each with its own conditions.csv (the second calls its second setting
+    click_3): each fitted per group; batch.csv compares every fitted value over the dampers
+    that have it."""
+    folder, traces, _ = programme
+    other = tmp_path / "damper_b"
+    write_measurements(traces, other, "# Synthetic (fdident synth_groups)\n", {"synthetic": True})
+    lines = (folder / CONDITIONS_FILE).read_text(encoding="utf-8").splitlines()
+    cells = [line.split(",") for line in lines]
+    for row in cells[1:]:  # the group column only: the run names stay
+        row[1] = row[1].replace("click_2", "click_3")
+    (other / CONDITIONS_FILE).write_text("\n".join(",".join(r) for r in cells) + "\n",
+                                         encoding="utf-8")  # fmt: skip
+    out = tmp_path / "batch"
+    code = main(["fit", str(folder), str(other), "--params", str(start_file(start, tmp_path)),
+                 "--free", "g_PVR", "--per-group", "A_BVO", "--no-heatmap", "--out", str(out),
+                 "--quiet"])  # fmt: skip
+    assert code == 0
+    table = pd.read_csv(out / "batch.csv")
+    dampers = table.groupby("parameter")["damper"].apply(sorted).to_dict()
+    assert dampers == {"g_PVR": ["damper_b", "data"], "A_BVO@click_1": ["damper_b", "data"],
+                       "A_BVO@click_2": ["data"], "A_BVO@click_3": ["damper_b"]}  # fmt: skip
+    for name in ("data", "damper_b"):
+        assert (out / name / "groups.csv").is_file()
+        _, values = doc_values(out / name / "fitted.yaml")
+        for label, value in values.items():  # the same data: the same optimum
+            reference = trust_region.values[label.replace("click_3", "click_2")]
+            se = trust_region.std_error[label.replace("click_3", "click_2")]
+            assert abs(value - reference) < SAME_SE * se, (name, label)
+    # The same damper twice: nothing stands out.
+    assert not table["flagged"].any()
+    assert "| A_BVO@click_3 [mm^2] |" in (out / "batch_report.md").read_text(encoding="utf-8")
+
+
+def test_a_batch_with_per_group_needs_a_table_in_every_folder(programme, start, tmp_path,
+                                                             capsys):  # fmt: skip
+    """A plain folder beside one with a conditions.csv: --per-group is refused before any
+    fit, and nothing is written."""
     folder, traces, _ = programme
     plain = tmp_path / "plain"
     write_measurements(traces, plain, "# Synthetic\n", {"synthetic": True})
     params = save_parameters(start, tmp_path / "start.yaml")
     out = tmp_path / "batch"
-    code = main(["fit", str(plain), str(folder), "--params", str(params), "--free", "g_PVR",
-                 "--out", str(out), "--quiet"])  # fmt: skip
+    code = main(["fit", str(folder), str(plain), "--params", str(params), "--free", "g_PVR",
+                 "--per-group", "A_BVO", "--out", str(out), "--quiet"])  # fmt: skip
     assert code == 2 and not out.exists()
-    err = capsys.readouterr().err
-    assert "not a batch" in err and str(folder) in err
+    assert "needs a conditions.csv" in capsys.readouterr().err
