@@ -129,6 +129,7 @@ def run(args) -> int:
     for name, folder in zip(names, args.measurements, strict=True):  # every folder read first
         traces = read_measurements(folder, stroke=stroke_amplitude(start))
         options = _with_conditions(folder, traces, start, args, free, per_group,
+                                   settings.model_options,
                                    say if len(names) == 1 else None)  # fmt: skip
         for warning in traces.warnings:
             say(f"warning: {name + ': ' if len(names) > 1 else ''}{warning}")
@@ -142,7 +143,7 @@ def run(args) -> int:
     return _run_single(args, requests[0], scheduler, say)
 
 
-def _with_conditions(folder, traces, start, args, free, per_group, say):
+def _with_conditions(folder, traces, start, args, free, per_group, model_options, say):
     """The fit options of one data folder: its own ``conditions.csv`` and ``--per-group``
     (empty when there are neither); every refusal comes before anything is fitted or
     written. ``say`` (None in a batch) reports the conditions."""
@@ -154,8 +155,12 @@ def _with_conditions(folder, traces, start, args, free, per_group, say):
     if conditions is None and not per_group:
         return {}
     ParameterMapping.build(traces.names, start, free, per_group, conditions)  # refuses early
+    if args.bootstrap:  # its refits simulate the resampled runs without their rows
+        raise FitError(f"{folder}: --bootstrap does not take conditions.csv or --per-group "
+                       "(its refits would simulate every run without its own row)",
+                       location="--bootstrap")  # fmt: skip
     if args.compare_options:  # each reading must use every per-group parameter
-        _check_readings(args.compare_options, _settings_options(args), per_group)
+        _check_readings(args.compare_options, model_options, per_group)
     if conditions is not None and say is not None:
         say(f"conditions: {conditions.describe()}")
     return {"conditions": conditions, "per_group": per_group,
@@ -181,11 +186,6 @@ def _check_readings(pairs, options, per_group) -> None:
                            f"for the comparison, with "
                            f"{', '.join(f'{k}={v}' for k, v in reading.items())} "
                            "(--compare-options)", location="--compare-options")  # fmt: skip
-
-
-def _settings_options(args) -> dict:
-    """The model options of the fit's settings (--config, --option)."""
-    return fit_settings_from_args(args).model_options
 
 
 def _run_single(args, request, scheduler, say) -> int:

@@ -228,3 +228,14 @@ def test_a_batch_with_per_group_needs_a_table_in_every_folder(programme, start, 
                  "--per-group", "A_BVO", "--out", str(out), "--quiet"])  # fmt: skip
     assert code == 2 and not out.exists()
     assert "needs a conditions.csv" in capsys.readouterr().err
+
+
+def test_bootstrap_refuses_conditions_and_writes_nothing(programme, start, tmp_path, capsys):
+    """The bootstrap's refits would simulate every run without its row: refused."""
+    folder = programme[0]
+    params = save_parameters(start, tmp_path / "start.yaml")
+    out = tmp_path / "boot"
+    code = main(["fit", str(folder), "--params", str(params), "--free", "g_PVR", "--per-group",
+                 "A_BVO", "--bootstrap", "4", "--out", str(out), "--quiet"])  # fmt: skip
+    assert code == 2 and not out.exists()
+    assert "--bootstrap does not take conditions.csv" in capsys.readouterr().err
