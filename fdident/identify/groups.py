@@ -325,6 +325,29 @@ class GroupFitResult(FitResult):
                 lines.append(f"| {name} | " + " | ".join(f"{c:+.2f}" for c in row) + " |")
         return text + "\n".join(lines) + "\n"
 
+    def intervals_section(self) -> list[str]:
+        """The plain report's intervals by method, with a row for each group's value of each
+        per-group parameter after the shared ones."""
+        lines = FitResult.intervals_section(self)
+        if not lines or not self.per_group:
+            return lines
+        methods = list(self.intervals)
+        rows = []
+        for group in self.groups:
+            for name in self.per_group:
+                unit, lab = SPECS[name].file_unit, label(name, group)
+                cells = [
+                    "[{:.5g}, {:.5g}]".format(*(from_si(v, unit) for v in ci[lab]))
+                    if lab in ci
+                    else "-"
+                    for ci in (self.intervals[m] for m in methods)
+                ]
+                rows.append(f"| {lab} [{unit}] | " + " | ".join(cells) + " |")
+        end = next(i for i, line in enumerate(lines) if line.startswith("| parameter |"))
+        while end + 1 < len(lines) and lines[end + 1].startswith("|"):
+            end += 1  # the last row of the shared values' table
+        return lines[: end + 1] + rows + lines[end + 1 :]
+
     def profile_section(self, measurements=None, fit_dir=None) -> list[str]:
         """The plain report's ``fdident profile`` command, with ``--per-group`` and every
         group's value of each per-group parameter to profile."""

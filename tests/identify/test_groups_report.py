@@ -79,6 +79,9 @@ def test_the_progress_line_counts_shared_and_per_group_values(fitted, capsys):
     report = (out / "fit_report.md").read_text(encoding="utf-8")
     section = report.split("## Per-group parameters")[1]
     assert f"95 % intervals: **{method}**" in section and "Wald intervals" not in section
+    methods = report.split("## Intervals by method")[1].split("\n\n")[1]  # its table
+    for name in ("g_PVR [m^3/s/MPa]", "A_BVO@click_1 [mm^2]", "A_BVO@click_2 [mm^2]"):
+        assert f"| {name} |" in methods, name
     assert "## Correlation of every fitted value" in report
     assert "| A_BVO@click_1 |" in report.split("## Correlation of every fitted value")[1]
     command = next(line for line in report.splitlines() if "fdident profile " in line)
