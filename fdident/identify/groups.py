@@ -40,6 +40,30 @@ from fdident.units import from_si
 TREND_Z = 1.96
 
 
+def fitted_values(result) -> dict[str, float]:
+    """Every fitted value of ``result`` by the name the fit gives it [SI]: the free
+    parameters, and after a per-group fit ``NAME@GROUP`` for each group's value."""
+    values = getattr(result, "values", None) or {}
+    return {name: float(values[name] if name in values else result.parameters[name])
+            for name in result.free}  # fmt: skip
+
+
+def start_values(result) -> dict[str, float]:
+    """The start of every fitted value of ``result`` [SI] (each group's its own)."""
+    mapping = getattr(result, "mapping", None)
+    if mapping is not None:
+        return dict(zip(mapping.labels, map(float, mapping.start_values), strict=True))
+    return {name: float(result.start[name]) for name in result.free}
+
+
+def group_starts(result) -> dict[str, dict[str, float]] | None:
+    """{group: {parameter: start [SI]}} of a per-group fit (None for any other)."""
+    mapping = getattr(result, "mapping", None)
+    if mapping is None or not mapping.per_group:
+        return None
+    return mapping.by_group(mapping.start_values)
+
+
 def trend_breaks(values, std_errors, z: float = TREND_Z) -> list[bool]:
     """Which of ``values`` (in setting order, with ``std_errors``) break a monotone trend.
 
@@ -218,6 +242,9 @@ class GroupFitResult(FitResult):
                     "value": from_si(self.values[lab], unit), "unit": unit,
                     "std_error": from_si(self.std_error[lab], unit),
                     "ci95": [from_si(v, unit) for v in self.ci95[lab]],
+                    "method": self.interval_method,
+                    "intervals": {m: [from_si(v, unit) for v in ci[lab]]
+                                  for m, ci in self.intervals.items() if lab in ci},
                     "start": from_si(self.mapping.start_values[self.free.index(lab)], unit),
                 }  # fmt: skip
             groups[group] = {
@@ -260,7 +287,8 @@ class GroupFitResult(FitResult):
             table = self.group_table()
             lines += ["", "## Per-group parameters", "",
                       f"Groups in the order of {setting or 'the conditions table'}; "
-                      "95 % Wald intervals; 'breaks trend': outside its neighbours' range by "
+                      f"95 % intervals: **{self.interval_method}** ({self.method_reason()}), "
+                      "as for the shared values; 'breaks trend': outside its neighbours' range by "
                       f"more than {TREND_Z} combined standard errors "
                       "(fdident.identify.groups.trend_breaks).", ""]  # fmt: skip
             head = ["group", "runs", *([setting] if setting else [])]
@@ -296,6 +324,45 @@ class GroupFitResult(FitResult):
             for name, row in zip(self.free, self.correlation, strict=True):
                 lines.append(f"| {name} | " + " | ".join(f"{c:+.2f}" for c in row) + " |")
         return text + "\n".join(lines) + "\n"
+
+    def intervals_section(self) -> list[str]:
+        """The plain report's intervals by method, with a row for each group's value of each
+        per-group parameter after the shared ones."""
+        lines = FitResult.intervals_section(self)
+        if not lines or not self.per_group:
+            return lines
+        methods = list(self.intervals)
+        rows = []
+        for group in self.groups:
+            for name in self.per_group:
+                unit, lab = SPECS[name].file_unit, label(name, group)
+                cells = [
+                    "[{:.5g}, {:.5g}]".format(*(from_si(v, unit) for v in ci[lab]))
+                    if lab in ci
+                    else "-"
+                    for ci in (self.intervals[m] for m in methods)
+                ]
+                rows.append(f"| {lab} [{unit}] | " + " | ".join(cells) + " |")
+        end = next(i for i, line in enumerate(lines) if line.startswith("| parameter |"))
+        while end + 1 < len(lines) and lines[end + 1].startswith("|"):
+            end += 1  # the last row of the shared values' table
+        return lines[: end + 1] + rows + lines[end + 1 :]
+
+    def profile_section(self, measurements=None, fit_dir=None) -> list[str]:
+        """The plain report's ``fdident profile`` command, with ``--per-group`` and every
+        group's value of each per-group parameter to profile."""
+        lines = FitResult.profile_section(self, measurements, fit_dir)
+        if not self.per_group:
+            return lines
+        names = ",".join(self.per_group)
+        out = []
+        for line in lines:
+            if line.lstrip().startswith("fdident profile "):
+                head, _, tail = line.partition(" --profile ")
+                profiled, _, rest = tail.partition(" ")
+                line = f"{head} --per-group {names} --profile {profiled},{names} {rest}"
+            out.append(line)
+        return out
 
     def write_outputs(self, folder: str | Path) -> list[Path]:
         """``groups.csv`` and ``groups.png`` (each per-group value against the setting)."""
@@ -341,4 +408,13 @@ def plot_groups(table: pd.DataFrame, names, setting: str | None, path: Path) -> 
     return save_figure(figure, path)
 
 
-__all__ = ["GroupFitResult", "TREND_Z", "parameter_of", "plot_groups", "trend_breaks"]
+__all__ = [
+    "GroupFitResult",
+    "TREND_Z",
+    "fitted_values",
+    "group_starts",
+    "parameter_of",
+    "plot_groups",
+    "start_values",
+    "trend_breaks",
+]
