@@ -375,6 +375,18 @@ class GroupFitResult(FitResult):
         return [csv, plot_groups(table, self.per_group, self.setting()[0], folder / "groups.png")]
 
 
+WIDE_INTERVAL = 10.0  # an interval spanning more than this factor is drawn on a log axis
+
+
+def value_scale(low: np.ndarray, high: np.ndarray) -> str:
+    """``"log"`` when every interval is positive and one spans more than WIDE_INTERVAL (on a
+    linear axis it would flatten every other group's value and trend), else ``"linear"``."""
+    finite = np.isfinite(low) & np.isfinite(high)
+    if not finite.any() or np.any(low[finite] <= 0):
+        return "linear"
+    return "log" if np.max(high[finite] / low[finite]) > WIDE_INTERVAL else "linear"
+
+
 def plot_groups(table: pd.DataFrame, names, setting: str | None, path: Path) -> Path:
     """Each per-group parameter against the setting, with its 95 % interval; groups that
     break the trend in red."""
@@ -400,6 +412,7 @@ def plot_groups(table: pd.DataFrame, names, setting: str | None, path: Path) -> 
             for xi, yi, g in zip(x, y, table["group"], strict=True):
                 axes.annotate(str(g), (xi, yi), textcoords="offset points", xytext=(4, 4),
                               fontsize=8)  # fmt: skip
+        axes.set_yscale(value_scale(y - low, y + high))
         axes.set_xlabel(setting or "group")
         axes.set_ylabel(f"{name} [{unit}]")
         axes.set_title(f"{name} per group ({SPECS[name].meaning})", fontsize=9)
@@ -417,4 +430,5 @@ __all__ = [
     "plot_groups",
     "start_values",
     "trend_breaks",
+    "value_scale",
 ]

@@ -351,7 +351,7 @@ class FitResult:
         return lines
 
     def distrusted_intervals(self) -> dict[str, list[str]]:
-        """The free parameters whose Wald interval is suspect, each with the reasons."""
+        """The free parameters whose 95 % interval (``ci95``) is suspect, each with the reasons."""
         out: dict[str, list[str]] = {}
         for i, name in enumerate(self.free):
             reasons = []
@@ -377,7 +377,7 @@ class FitResult:
 
     def profile_section(self, measurements=None, fit_dir=None) -> list[str]:
         """The report's pointer to ``fdident profile``: the command for the parameters whose
-        Wald intervals are suspect, and the link to its report in ``profile/`` beside this one.
+        95 % intervals are suspect, and the link to its report in ``profile/`` beside this one.
 
         ``measurements`` and ``fit_dir`` fill in the command's paths when known.
         """
@@ -397,13 +397,13 @@ class FitResult:
         ])  # fmt: skip
         lines = ["## Profile likelihood", ""]
         if suspect:
-            lines += ["The 95 % intervals above are Wald intervals, a linearisation at the "
-                      "optimum. They are not to be trusted here:", ""]  # fmt: skip
+            lines += [f"The 95 % intervals above ({self.interval_method}) are a linearisation "
+                      "at the optimum. They are not to be trusted here:", ""]  # fmt: skip
             lines += [f"- {name}: {'; '.join(why)}" for name, why in suspect.items()]
             lines += ["", "The profile likelihood tells what the data determine about them "
                       "(each fixed on a grid, the others re-fitted):"]  # fmt: skip
         else:
-            lines += ["No Wald interval above looks suspect (none wide, correlated beyond "
+            lines += ["No 95 % interval above looks suspect (none wide, correlated beyond "
                       f"±{SUSPECT_CORRELATION} or at a bound). The profile likelihood checks "
                       "them without the linearisation:"]  # fmt: skip
         if self.settings is not None and _non_default_settings(self.settings):

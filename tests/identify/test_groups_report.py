@@ -9,6 +9,7 @@ import pytest
 import yaml
 
 from fdident.cli import main
+from fdident.identify.groups import value_scale
 from fdident.parameters import save_parameters
 from fdident.plan import TestPlan
 from fdident.rig import write_measurements
@@ -87,3 +88,14 @@ def test_the_progress_line_counts_shared_and_per_group_values(fitted, capsys):
     command = next(line for line in report.splitlines() if "fdident profile " in line)
     assert "--free g_PVR,A_PVO --per-group A_BVO --profile" in command
     assert command.split("--profile ")[1].split()[0].split(",")[-1] == "A_BVO"
+
+
+def test_a_group_interval_spanning_decades_is_drawn_on_a_log_axis():
+    """The UTFSM fit's 0 A compression blow-off came with an interval of 1.7e-5 to 244 MPa:
+    on a linear axis every other current's value and the trend flatten to a line at zero."""
+    low = np.array([1.7e-5, 0.61, 1.41, 2.01, 2.64])
+    high = np.array([244.0, 3.03, 5.46, 7.79, 9.06])
+    assert value_scale(low, high) == "log"
+    assert value_scale(low[1:], high[1:]) == "linear"  # each within a factor 10
+    assert value_scale(np.array([-0.1, 0.5]), np.array([1e3, 0.6])) == "linear"  # not positive
+    assert value_scale(np.array([0.0, 0.5]), np.array([np.inf, 0.6])) == "linear"  # unresolved

@@ -259,7 +259,7 @@ def test_fit_report_suggests_a_profile_for_the_intervals_it_distrusts(closed_fit
     assert (
         beyond.distrusted_intervals()["A_PVO"][-1] == "its interval reaches beyond a declared bound"
     )
-    assert "No Wald interval above looks suspect" in trusted.report()
+    assert "No 95 % interval above looks suspect" in trusted.report()
 
 
 def test_a_fit_report_names_the_data_and_output_folders_in_its_profile_command(
