@@ -3,12 +3,14 @@
 Run: ``.venv/bin/python benchmarks/bench_qcm.py [--no-reference]``.
 
 Side by side in one process, on the same 18 cases: the compiled Radau IIA integrator
-(``solver.method: radau``, the default, 2 stages; serial and on 2 threads), its 3-stage
-elements (``solver.radau_stages: 3``, order 5, at 5e-5) and CVODES at the
-configured 1e-6/1e-8 (``solver.method: cvodes``, the integrator before it). Each row gives
-its wall and CPU time; the load average is printed before and after (the machine may be
-shared). ``--ladder 1e-3,3e-4`` adds 3-stage rows at those ``radau_tolerance`` values: the
-accuracy ladder the default tolerance is chosen by. Accuracy is
+(``solver.method: radau``, the default: 3 stages, order 5, at its default tolerance; serial
+and on 2 threads), its 2-stage elements (``solver.radau_stages: 2``, order 3, at theirs) and
+CVODES at the configured 1e-6/1e-8 (``solver.method: cvodes``, the integrator before it).
+Each row gives its wall and CPU time; the load average is printed before and after (the
+machine may be shared). ``--ladder 1e-4,1.5e-4`` adds 3-stage rows at those
+``radau_tolerance`` values: the accuracy ladder the default tolerance is chosen by. Each
+Radau row also gives the integrator's counts (elements, rejected, transformed-Newton
+fallbacks, Jacobians, LU factorisations). Accuracy is
 measured against CVODES at 1e-10/1e-12 (independent of the Radau code): the largest relative
 error of the ride metrics per case, and the largest error of the FD-vs-conventional
 reductions (Eqs. 26/28) in %-points. Cases whose reference itself is not converged (E-F at
@@ -28,7 +30,7 @@ import numpy as np
 
 from fdident.parameters import ParameterSet, load_parameters
 from fdident.ride.config import load_quarter_car
-from fdident.ride.study import StudySettings, run_study
+from fdident.ride.study import DAMPER_VARIANTS, StudySettings, quarter_car_for, run_study
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 METRICS = (
@@ -72,13 +74,13 @@ def main() -> None:
     settings = StudySettings(seeds=(0,), distance=300.0)
     cvodes = solver(quarter_car, method="cvodes")
     default = quarter_car.solver
-    three_stage = solver(quarter_car, radau_stages=3, radau_tolerance=5e-5)
-    serial = f"radau {default.radau_stages} stages {default.radau_tolerance:g}, serial"
-    threads = f"radau {default.radau_stages} stages {default.radau_tolerance:g}, 2 threads"
+    two_stage = solver(quarter_car, radau_stages=2)
+    serial = f"radau {default.radau_stages} stages {default.element_tolerance:g}, serial"
+    threads = f"radau {default.radau_stages} stages {default.element_tolerance:g}, 2 threads"
     runs = {  # label: (config, workers)
         serial: (quarter_car, 1),
         threads: (quarter_car, 2),
-        "radau 3 stages 5e-05, serial": (three_stage, 1),
+        f"radau 2 stages {two_stage.solver.element_tolerance:g}, serial": (two_stage, 1),
         "cvodes 1e-6/1e-8, serial": (cvodes, 1),
     }
     for value in filter(None, args.ladder.split(",")):
@@ -89,12 +91,21 @@ def main() -> None:
     for config, _ in runs.values():  # compile (once per library), import
         if config.solver.method == "radau":
             run_study(params, replace(settings, distance=1.0), config, workers=1)
-    results, walls, cpus = {}, {}, {}
+    results, walls, cpus, counts = {}, {}, {}, {}
     for label, (config, workers) in runs.items():
+        radau = config.solver.method == "radau"
+        steppers = [quarter_car_for(d, config).stepper() for d in DAMPER_VARIANTS if radau]
+        steppers = [s for s in steppers if s is not None]
+        before = [dict(s.stats) for s in steppers]
         started, cpu = time.perf_counter(), time.process_time()
         results[label] = run_study(params, settings, config, workers=workers)
         walls[label] = time.perf_counter() - started
         cpus[label] = time.process_time() - cpu
+        if steppers:
+            counts[label] = {
+                key: sum(s.stats[key] - b[key] for s, b in zip(steppers, before, strict=True))
+                for key in before[0]
+            }
     reference = None
     if not args.no_reference:
         tight = solver(cvodes, relative_tolerance=1e-10, absolute_tolerance=1e-12, max_steps=10**6)
@@ -119,6 +130,14 @@ def main() -> None:
         else:
             cells += ["", "", ""]
         print("| " + " | ".join(cells) + " |")
+    print("| method | elements | rejected | transformed fallbacks | Jacobians | "
+          "LU factorisations | Newton iterations (full, simplified, transformed) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|")
+    for label, c in counts.items():
+        print(f"| {label} | {c['elements']} | {c['rejected_elements']} | "
+              f"{c['transformed_fallbacks']} | {c['jacobians']} | {c['factorisations']} | "
+              f"{c['newton_iterations']}, {c['simplified_iterations']}, "
+              f"{c['transformed_iterations']} |")  # fmt: skip
     same = results[serial].table.equals(results[threads].table)
     print(f"serial and 2-thread tables identical: {same}")
     columns = ["road", "speed [m/s]", "delta_body_acceleration_rms [%]",

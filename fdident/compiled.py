@@ -37,20 +37,9 @@ import casadi as ca
 import numpy as np
 
 from fdident.integrate.build import shared_library
-from fdident.integrate.elements import generated_c, sample_element, sine_element
+from fdident.integrate.elements import FAST_POW, generated_c, sample_element, sine_element
 from fdident.integrate.radau import c_defines, tableau
 from fdident.model.damper import OUTPUT_NAMES, DamperModel
-
-#: The orifice law's (u² + w²)^(±1/4) by square roots (1 ulp from pow, a third of the cost:
-#: pow was the largest single item in a profile of the element functions).
-FAST_POW = """#include <math.h>
-static inline double rig_pow(double x, double y) {
-  if (y == 0.25) return sqrt(sqrt(x));
-  if (y == -0.75) { double r = sqrt(sqrt(x)); return 1.0 / (r * r * r); }
-  return pow(x, y);
-}
-#define pow(x, y) rig_pow(x, y)
-"""
 
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 _INT_P = ctypes.POINTER(ctypes.c_int)

@@ -23,6 +23,19 @@ import numpy as np
 
 from fdident.integrate.radau import RADAU2, RADAU3_ESTIMATE, RADAU3_GAMMA0, tableau
 
+#: Prefix of generated C (:func:`generated_c`): the orifice law's (u² + w²)^(±1/4) by square
+#: roots (1 ulp from pow, a third of the cost: pow was the largest single item in profiles of
+#: the element functions). Used by the compiled simulation (fdident.compiled) and the quarter
+#: car (fdident.ride.radau_car).
+FAST_POW = """#include <math.h>
+static inline double fast_pow(double x, double y) {
+  if (y == 0.25) return sqrt(sqrt(x));
+  if (y == -0.75) { double r = sqrt(sqrt(x)); return 1.0 / (r * r * r); }
+  return pow(x, y);
+}
+#define pow(x, y) fast_pow(x, y)
+"""
+
 #: Names of the element functions, in the order :func:`sample_element` returns them.
 FUNCTION_NAMES = ("radau_g", "radau_gj", "radau_gp")
 

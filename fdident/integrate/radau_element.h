@@ -27,9 +27,12 @@
  *                       (recursively, MAX_DEPTH levels; a shifted start time if `time`);
  *   predict_stages      the first guess of an error-controlled integrator: the previous
  *                       element's collocation polynomial extrapolated;
- *   transformed_newton  (3 stages) simplified Newton with I - h A (x) J, J = M^-1 dF/dx at
- *                       x_in (el->jac), as one real and one complex NX system (RADAU5);
- *                       transformed_solve falls back to solve_element where it fails;
+ *   transformed_solve   (3 stages) RADAU5's transformed simplified Newton (transformed_newton)
+ *                       with I (x) A - h A_RK (x) B, (A, B) = el->jac at the end of the
+ *                       element's guess, held for the elements after while Newton contracts
+ *                       at least THETA_KEEP-fold per step; its factors (transformed_factor:
+ *                       one real and one complex NX system) kept while h is unchanged. Where
+ *                       it fails, again with (A, B) taken now, then solve_element;
  *   refreshing_newton   Newton steps that refresh dG/dX only when max|G| falls by less than
  *                       REFRESH per step (MAX_STEPS), then solve_element from the guess.
  *
@@ -102,11 +105,14 @@ typedef struct {
   double h_lu;
   double lu[NS * NS];
   int piv[NS];
-  long long newton, simplified, jacobians, restarts; /* counts */
+  long long newton, simplified, jacobians, restarts, factorisations; /* counts */
 #if NSTAGES == 3
-  casadi_function *jac; /* x_in -> M^-1 dF/dx (NX x NX) for transformed_newton, or NULL */
-  double E1[NX * NX];   /* LU of L11/h I - J of the element last tried, if e1_valid */
-  int p1[NX], e1_valid;
+  casadi_function *jac; /* (X, x_in) -> A, B (NX x NX each) for transformed_newton, or NULL */
+  double M3[NX * NX], J3[NX * NX]; /* the held M, J (if j_valid); j_fresh: taken now */
+  int j_valid, j_fresh, j_keep;
+  double E1[NX * NX], E2r[NX * NX], E2i[NX * NX]; /* LU of its systems (h_e) */
+  int p1[NX], p2[NX], e_valid;
+  double h_e;
   long long transformed, fallbacks; /* transformed Newton steps; elements it left */
 #endif
 } Element;
@@ -225,6 +231,72 @@ static inline void lu_solve(const double *A, const int *piv, double *b) {
   lu_solve_n(A, piv, b, NS);
 }
 
+#if NSTAGES == 3
+/* Dense LU with partial pivoting of the complex column-major n x n matrix Ar + i Ai (in
+ * place, the diagonal holding the inverses of the pivots; pivots by |re| + |im|); 0 if
+ * singular. A quarter of the real 2n x 2n work. */
+static inline int clu_factor_n(double *Ar, double *Ai, int *piv, int n) {
+  for (int k = 0; k < n; ++k) {
+    int r = k;
+    double big = fabs(Ar[k + n * k]) + fabs(Ai[k + n * k]);
+    for (int i = k + 1; i < n; ++i) {
+      double v = fabs(Ar[i + n * k]) + fabs(Ai[i + n * k]);
+      if (v > big) big = v, r = i;
+    }
+    if (!(big > 0.0) || !(big < INFINITY)) return 0;
+    piv[k] = r;
+    if (r != k)
+      for (int j = 0; j < n; ++j) {
+        double t = Ar[k + n * j];
+        Ar[k + n * j] = Ar[r + n * j], Ar[r + n * j] = t;
+        t = Ai[k + n * j];
+        Ai[k + n * j] = Ai[r + n * j], Ai[r + n * j] = t;
+      }
+    double pr = Ar[k + n * k], pi = Ai[k + n * k], d = pr * pr + pi * pi;
+    double qr = pr / d, qi = -pi / d; /* 1 / pivot, kept in its place */
+    Ar[k + n * k] = qr, Ai[k + n * k] = qi;
+    for (int i = k + 1; i < n; ++i) {
+      double ar = Ar[i + n * k], ai = Ai[i + n * k];
+      Ar[i + n * k] = ar * qr - ai * qi, Ai[i + n * k] = ar * qi + ai * qr;
+    }
+    for (int j = k + 1; j < n; ++j) {
+      double ur = Ar[k + n * j], ui = Ai[k + n * j];
+      if (ur != 0.0 || ui != 0.0)
+        for (int i = k + 1; i < n; ++i) {
+          double lr = Ar[i + n * k], li = Ai[i + n * k];
+          Ar[i + n * j] -= lr * ur - li * ui, Ai[i + n * j] -= lr * ui + li * ur;
+        }
+    }
+  }
+  return 1;
+}
+
+/* Solve (Ar + i Ai) x = br + i bi in place, the matrix from clu_factor_n. */
+static inline void clu_solve_n(const double *Ar, const double *Ai, const int *piv, double *br,
+                               double *bi, int n) {
+  for (int k = 0; k < n; ++k) {
+    double t = br[k];
+    br[k] = br[piv[k]], br[piv[k]] = t;
+    t = bi[k];
+    bi[k] = bi[piv[k]], bi[piv[k]] = t;
+  }
+  for (int j = 0; j < n; ++j)
+    for (int i = j + 1; i < n; ++i) {
+      double lr = Ar[i + n * j], li = Ai[i + n * j];
+      br[i] -= lr * br[j] - li * bi[j], bi[i] -= lr * bi[j] + li * br[j];
+    }
+  for (int j = n - 1; j >= 0; --j) {
+    double qr = Ar[j + n * j], qi = Ai[j + n * j]; /* 1 / pivot */
+    double xr = br[j] * qr - bi[j] * qi, xi = br[j] * qi + bi[j] * qr;
+    br[j] = xr, bi[j] = xi;
+    for (int i = 0; i < j; ++i) {
+      double ur = Ar[i + n * j], ui = Ai[i + n * j];
+      br[i] -= ur * xr - ui * xi, bi[i] -= ur * xi + ui * xr;
+    }
+  }
+}
+#endif
+
 /* Simplified Newton with the held LU factors. Returns the norm if converged, else INFINITY
  * (X is then left where it stopped: the caller restarts from its guess). */
 static inline double simplified_newton(Element *el, double *X, const double *xin, double h) {
@@ -250,6 +322,7 @@ static inline double newton(Element *el, double *X, const double *xin, double h)
     element_gj(el, X, xin, h, g, J);
     double r = element_norm(el, g);
     if (r <= el->tol) return r;
+    ++el->factorisations;
     if (!(r < INFINITY) || !lu_factor(J, piv)) return INFINITY;
     if (el->hold_lu) {
       memcpy(el->lu, J, sizeof J);
@@ -312,49 +385,73 @@ static inline double solve_element(Element *el, double *X, const double *xin, do
 
 #if NSTAGES == 3
 #define MAX_TRANSFORMED 7
-/* Simplified Newton on the stages with the Jacobian I - h A (x) J, J = el->jac at x_in (the
- * model's M^-1 dF/dy there: dG/dX at X = x_in), in RADAU5's transformed form (Hairer & Wanner IV.8): with A^-1 = T L T^-1, L
- * block diagonal, one real NX x NX system (L11/h I - J) and one complex one, solved as the
- * real 2 NX x 2 NX system [L22/h I - J, L23/h I; L32/h I, L33/h I - J]. Each step must shrink
- * the weighted residual KAPPA-fold. Returns the norm at X if converged (X the root), else
- * INFINITY (X then undefined: the caller starts again from its guess). */
-static inline double transformed_newton(Element *el, double *X, const double *y, double h) {
-  double J[NX * NX], E2[4 * NX * NX], g[NS], previous = INFINITY, *E1 = el->E1;
-  int *p1 = el->p1, p2[2 * NX];
-  casadi_real *res[1];
-  res[0] = J;
+#ifndef KAPPA_TRANSFORMED
+#define KAPPA_TRANSFORMED 0.5
+#endif
+#ifndef THETA_KEEP
+#define THETA_KEEP 0.1 /* keep A, B for the next element if every step shrank the residual
+                          at least this much */
+#endif
+
+/* A and B of the stage Jacobian I (x) A - h A_RK (x) B from el->jac at the stages X (the
+ * quarter car: A = M(x_in)^-1 M(X_3), B = M(x_in)^-1 dF/dy(X_3)), held for the elements after;
+ * the factors of their systems are then out of date. */
+static inline void transformed_jacobian(Element *el, const double *X, const double *y,
+                                        double h) {
+  casadi_real *res[2];
+  res[0] = el->M3, res[1] = el->J3;
   element_call(el, el->jac, X, y, h, res);
   ++el->jacobians;
+  el->j_valid = 1, el->e_valid = 0;
+}
+
+/* The factors of RADAU5's transformed systems for the held A, B and the element length h
+ * (Hairer & Wanner IV.8, with a mass matrix): with A_RK^-1 = T L T^-1, L block diagonal
+ * (L22 = L33, L23 = -L32), one real NX x NX system E1 = L11/h A - B and one complex one,
+ * E2 = (L22 + i L32)/h A - B. Sets e_valid (0 if singular). */
+static inline void transformed_factor(Element *el, double h) {
+  double *E1 = el->E1;
   for (int j = 0; j < NX; ++j)
     for (int i = 0; i < NX; ++i) {
-      double d = i == j ? 1.0 / h : 0.0, a = J[i + NX * j];
+      double d = el->M3[i + NX * j] / h, a = el->J3[i + NX * j];
       E1[i + NX * j] = RADAU_L11 * d - a;
-      E2[i + 2 * NX * j] = RADAU_L22 * d - a;
-      E2[(i + NX) + 2 * NX * (j + NX)] = RADAU_L33 * d - a;
-      E2[i + 2 * NX * (j + NX)] = RADAU_L23 * d;
-      E2[(i + NX) + 2 * NX * j] = RADAU_L32 * d;
+      el->E2r[i + NX * j] = RADAU_L22 * d - a;
+      el->E2i[i + NX * j] = RADAU_L32 * d;
     }
-  el->e1_valid = lu_factor_n(E1, p1, NX);
-  if (!el->e1_valid || !lu_factor_n(E2, p2, 2 * NX)) return INFINITY;
+  el->factorisations += 2;
+  el->e_valid = lu_factor_n(E1, el->p1, NX) && clu_factor_n(el->E2r, el->E2i, el->p2, NX);
+  el->h_e = h;
+}
+
+/* Simplified Newton on the stages with the factored I (x) A - h A_RK (x) B
+ * (transformed_factor), each step required to shrink the weighted residual
+ * KAPPA_TRANSFORMED-fold. Returns the norm at X if
+ * converged (X the root; *rate the largest ratio of successive residuals, 0 after no step),
+ * else INFINITY (X then undefined: the caller starts again from its guess). */
+static inline double transformed_newton(Element *el, double *X, const double *y, double h,
+                                        double *rate) {
+  double g[NS], previous = INFINITY, inverse_h = 1.0 / h;
+  *rate = 0.0;
   for (int it = 0; it <= MAX_TRANSFORMED; ++it) {
     element_g(el, X, y, h, g);
     double r = element_norm(el, g);
+    if (it > 0 && r / previous > *rate) *rate = r / previous;
     if (r <= el->tol) return r;
-    if (!(r < KAPPA * previous) || it == MAX_TRANSFORMED) return INFINITY;
+    if (!(r < KAPPA_TRANSFORMED * previous) || it == MAX_TRANSFORMED) return INFINITY;
     previous = r;
-    double w1[NX], w23[2 * NX];
+    double w1[NX], w2[NX], w3[NX];
     for (int i = 0; i < NX; ++i) {
       double v1 = RADAU_TI11 * g[i] + RADAU_TI12 * g[NX + i] + RADAU_TI13 * g[2 * NX + i];
       double v2 = RADAU_TI21 * g[i] + RADAU_TI22 * g[NX + i] + RADAU_TI23 * g[2 * NX + i];
       double v3 = RADAU_TI31 * g[i] + RADAU_TI32 * g[NX + i] + RADAU_TI33 * g[2 * NX + i];
-      w1[i] = RADAU_L11 * v1 / h;
-      w23[i] = (RADAU_L22 * v2 + RADAU_L23 * v3) / h;
-      w23[NX + i] = (RADAU_L32 * v2 + RADAU_L33 * v3) / h;
+      w1[i] = RADAU_L11 * v1 * inverse_h;
+      w2[i] = (RADAU_L22 * v2 + RADAU_L23 * v3) * inverse_h;
+      w3[i] = (RADAU_L32 * v2 + RADAU_L33 * v3) * inverse_h;
     }
-    lu_solve_n(E1, p1, w1, NX);
-    lu_solve_n(E2, p2, w23, 2 * NX);
+    lu_solve_n(el->E1, el->p1, w1, NX);
+    clu_solve_n(el->E2r, el->E2i, el->p2, w2, w3, NX); /* w2 + i w3 */
     for (int i = 0; i < NX; ++i) {
-      double a = w1[i], b = w23[i], c = w23[NX + i];
+      double a = w1[i], b = w2[i], c = w3[i];
       X[i] -= RADAU_T11 * a + RADAU_T12 * b + RADAU_T13 * c;
       X[NX + i] -= RADAU_T21 * a + RADAU_T22 * b + RADAU_T23 * c;
       X[2 * NX + i] -= RADAU_T31 * a + RADAU_T32 * b + RADAU_T33 * c;
@@ -364,20 +461,37 @@ static inline double transformed_newton(Element *el, double *X, const double *y,
   return INFINITY;
 }
 
-/* The element from x_in over h, stages in X (a guess on entry): transformed_newton, and if
- * that does not converge solve_element from the same guess. Returns the norm at X. */
+/* The element from x_in over h, stages in X (a guess on entry), RADAU5's way: the transformed
+ * Newton with the A, B held from an earlier element while that converged fast (no step
+ * shrank the residual less than THETA_KEEP-fold), its factors kept while h is unchanged; if
+ * it does not converge, again with A, B taken at this guess (j_fresh), and if that fails
+ * too, solve_element from the same guess. Every path meets the same residual test. Returns
+ * the norm at X. */
 static inline double transformed_solve(Element *el, double *X, const double *xin, double h) {
-  double guess[NS];
+  double guess[NS], rate;
   memcpy(guess, X, sizeof guess);
-  double r = transformed_newton(el, X, xin, h);
-  if (r <= el->tol) return r;
+  el->j_fresh = 0;
+  if (!el->j_valid || !el->j_keep) transformed_jacobian(el, X, xin, h), el->j_fresh = 1;
+  for (;;) {
+    if (!el->e_valid || el->h_e != h) transformed_factor(el, h);
+    double r = el->e_valid ? transformed_newton(el, X, xin, h, &rate) : INFINITY;
+    if (r <= el->tol) {
+      el->j_keep = rate <= THETA_KEEP;
+      return r;
+    }
+    if (el->j_fresh) break;
+    memcpy(X, guess, sizeof guess);
+    transformed_jacobian(el, X, xin, h), el->j_fresh = 1;
+  }
   ++el->fallbacks;
+  el->j_keep = 0;
   memcpy(X, guess, sizeof guess);
   return solve_element(el, X, xin, h, 0);
 }
 
-/* RADAU5's filter (I - gamma0 h J)^-1 of an estimate e = M^-1 (h F(x_in) + sum d_i dQ_i),
- * with the element's real system E1 = L11/h I - J (L11 = 1/gamma0): e := E1^-1 e / h. */
+/* RADAU5's filter of an estimate e = M(x_in)^-1 (h F(x_in) + sum d_i dQ_i) with the
+ * element's real system E1 = L11/h A - B (L11 = 1/gamma0): e := E1^-1 e / h, that is
+ * (M(X_3) - gamma0 h dF/dy(X_3))^-1 gamma0 (h F(x_in) + sum d_i dQ_i) for the car. */
 static inline void filter_estimate(const Element *el, double *e, double h) {
   lu_solve_n(el->E1, el->p1, e, NX);
   for (int i = 0; i < NX; ++i) e[i] /= h;
@@ -396,7 +510,7 @@ static inline double refreshing_newton(Element *el, double *X, const double *xin
   for (int it = 0; it < MAX_STEPS && r > el->tol && r < INFINITY; ++it) {
     int refresh = it == 0 || r > REFRESH * r_previous;
     if (it > 0 && refresh) element_gj(el, X, xin, h, g, J);
-    if (refresh && !lu_factor(J, piv)) break;
+    if (refresh && (++el->factorisations, !lu_factor(J, piv))) break;
     r_previous = r;
     lu_solve(J, piv, g);
     for (int i = 0; i < NS; ++i) X[i] -= g[i];

@@ -20,6 +20,8 @@ from fdident.units import to_si
 
 TYRE_LAWS = ("linear", "unilateral")
 SOLVER_METHODS = ("radau", "cvodes")
+#: Default ``radau_tolerance`` per number of stages (SolverSettings.element_tolerance).
+RADAU_TOLERANCES = {2: 2.5e-5, 3: 1e-4}
 
 
 def _check_positive(settings, section: str) -> None:
@@ -109,30 +111,36 @@ class SolverSettings:
         :mod:`fdident.ride.radau_car`; ``"cvodes"``: CVODES with the tolerances above.
     radau_tolerance
         Relative error allowed per Radau element [-]; the absolute one is 1 % of it in
-        state units (m, m/s, MPa, cm³), the ratio of the CVODES tolerances. The default is
-        the loosest of 1.5e-5 … 4e-5 whose largest metric and reduction errors over the 18
-        cases of ``benchmarks/bench_qcm.py`` (against CVODES at 1e-10/1e-12) are at most
-        those of CVODES at 1e-6/1e-8 (2.1e-4 vs 2.3e-4, 0.039 vs 0.044 %-points; 3e-5
-        gives 2.5e-4).
+        state units (m, m/s, MPa, cm³), the ratio of the CVODES tolerances. Unset (None,
+        the default): :data:`RADAU_TOLERANCES` of ``radau_stages`` (:attr:`element_tolerance`),
+        each the loosest on the accuracy ladder of ``benchmarks/bench_qcm.py`` whose largest
+        metric and reduction errors over its 18 cases (against CVODES at 1e-10/1e-12) stay
+        within those of CVODES at 1e-6/1e-8 (2.5e-4, 0.048 %-points): 1e-4 with 3 stages
+        (5.3e-5; 1.5e-4 gives 4.8e-4), 2.5e-5 with 2 (1.6e-4; 3e-5 gave 2.5e-4).
     max_step
         Longest Radau element [s].
     radau_stages
-        Stages of the Radau IIA elements: 2 (default, order 3, an embedded order-2
-        estimate) or 3 (order 5, RADAU5's embedded estimate and transformed Newton). Over
-        the 18 cases of ``benchmarks/bench_qcm.py`` the 3-stage elements at
-        ``radau_tolerance`` 5e-5 or 7e-5 stay within CVODES 1e-6/1e-8's errors (largest
-        metric error 9.9e-5 and 1.3e-4; 1e-4 gives 7.2e-4) at the 2-stage default's CPU
-        time within ±10 % (11.5 s against 11.6 s, 12.0 s against 11.0 s in two runs): less
-        than half as many elements, each costing as much more (README, "Performance") [-].
+        Stages of the Radau IIA elements: 3 (default, order 5, RADAU5's embedded estimate and
+        transformed Newton) or 2 (order 3, an embedded order-2 estimate). At their default
+        tolerances the 3-stage elements are 3x as accurate over the 18 cases of
+        ``benchmarks/bench_qcm.py`` (largest metric error 5.3e-5 against 1.6e-4) in less
+        CPU time (a third as many elements; README, "Performance") [-].
     """
 
     relative_tolerance: float = 1e-6
     absolute_tolerance: float = 1e-8
     max_steps: int = 20000
     method: str = "radau"
-    radau_tolerance: float = 2.5e-5
+    radau_tolerance: float | None = None
     max_step: float = 1e-3
-    radau_stages: int = 2
+    radau_stages: int = 3
+
+    @property
+    def element_tolerance(self) -> float:
+        """``radau_tolerance``, or if unset the default of ``radau_stages``."""
+        if self.radau_tolerance is not None:
+            return float(self.radau_tolerance)
+        return RADAU_TOLERANCES[self.radau_stages]
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` for non-positive tolerances or step caps."""
@@ -144,12 +152,13 @@ class SolverSettings:
             raise ConfigError(f"solver.method must be one of {SOLVER_METHODS}, got {self.method!r}")
         if not (np.isfinite(self.max_step) and self.max_step > 0):
             raise ConfigError(f"solver.max_step must be positive, got {self.max_step} s")
-        if not (np.isfinite(self.radau_tolerance) and 0 < self.radau_tolerance < 1):
+        if self.radau_stages not in (2, 3):
+            raise ConfigError(f"solver.radau_stages must be 2 or 3, got {self.radau_stages!r}")
+        tolerance = self.radau_tolerance
+        if tolerance is not None and not (np.isfinite(tolerance) and 0 < tolerance < 1):
             raise ConfigError(
                 f"solver.radau_tolerance must be in (0, 1), got {self.radau_tolerance}"
             )
-        if self.radau_stages not in (2, 3):
-            raise ConfigError(f"solver.radau_stages must be 2 or 3, got {self.radau_stages!r}")
 
 
 @dataclass(frozen=True)

@@ -5,21 +5,26 @@
  *   car_gj  (X, y_in, road, p, h, tau0) -> G, dG/dX            (NS, NS x NS column-major)
  *   car_err (X, y_in, road, p, h, tau0) -> embedded error      (NX)
  *   car_out (y, x0, p)                  -> outputs             (NO)
+ * and with 3 stages
+ *   car_jac (X, y_in, road, p, h, tau0) -> A, B  (NX x NX: M(y_in)^-1 M(X_3), M(y_in)^-1 dF/dy(X_3))
+ *   car_raw (X, y_in, road, p, h, tau0) -> RADAU5's estimate before its filter (NX)
  * with G the stage equations of one element of length h that starts tau0 seconds into a
  * sample interval (road = its cubic Hermite coefficients), and #defines NX (states), NSTAGES
  * (2: order 3; 3: order 5), NS = NSTAGES NX, NO (outputs), NEWTON_FRACTION and the nodes
- * STAGE_C1 .. STAGE_C<NSTAGES>. The element lengths come from the embedded estimate through
- * fdident's step-size controller (step_control.h: Gustafsson's predictive controller).
+ * STAGE_C1 .. STAGE_C<NSTAGES>. Each sample interval is split into equal elements no longer
+ * than the length fdident's step-size controller asks for (step_control.h: Gustafsson's
+ * predictive controller; no growth right after a rejected element), so that element lengths,
+ * and with them the held LU factors, stay the same from element to element.
  *
  * The elements are solved by the element solver of every Radau integrator in fdident
- * (radau_element.h), here with the LU factors of the last Jacobian held for simplified Newton
- * and the residual measured in the error control's units: an element is converged when
+ * (radau_element.h): with 3 stages RADAU5's transformed simplified Newton with held matrices
+ * (transformed_solve), with 2 the LU factors of the last exact Jacobian held for simplified
+ * Newton; the residual is measured in the error control's units: an element is converged when
  *   max_i |G_i| / (atol + rtol |y_in,i|) <= NEWTON_FRACTION,
- * so the Newton error is at most NEWTON_FRACTION of the error each element may make (with
- * the default radau_tolerance 2.5e-5: |G_i| <= 2.5e-9 + 2.5e-7 |y_in,i|, state units m, m/s,
+ * so the Newton error is at most NEWTON_FRACTION of the error each element may make (0.03
+ * with the 3-stage default rtol 1e-4: |G_i| <= 3e-8 + 3e-6 |y_in,i|, state units m, m/s,
  * MPa, cm^3). A sample whose element did not converge reports its residual (in those units),
- * and the caller refuses the run.
- */
+ * and the caller refuses the run. */
 
 #include "radau_element.h"
 #include "step_control.h"
@@ -30,7 +35,6 @@
 #else
 #define ESTIMATE_ORDER 4 /* RADAU5's embedded order-3 estimate is O(h^4) */
 #endif
-
 
 casadi_function car_g, car_gj, car_err, car_out;
 casadi_work car_g_work, car_gj_work, car_err_work, car_out_work;
@@ -63,7 +67,7 @@ static double error_norm(Car *wk, const double *X, const double *yin, double h) 
   casadi_real *res[1];
   res[0] = e;
 #if NSTAGES == 3
-  if (wk->el.e1_valid) { /* err = E1^-1 M^-1 (h F(y_in) + sum d_i dQ_i) / h */
+  if (wk->el.e_valid) { /* err = E1^-1 M^-1 (h F(y_in) + sum d_i dQ_i) / h */
     element_call(&wk->el, car_raw, X, yin, h, res);
     filter_estimate(&wk->el, e, h);
   } else
@@ -86,7 +90,8 @@ static double error_norm(Car *wk, const double *X, const double *yin, double h) 
  * sample times. Writes states (NX per sample time, y0 first), outputs (NO per sample time),
  * the largest element residual per interval, and stats: Newton iterations, simplified
  * iterations, Jacobians, restarts, accepted and rejected elements, and elements accepted
- * above tolerance at the shortest length (1e-6 dt). Returns 0; k > 0 if
+ * above tolerance at the shortest length (1e-6 dt); with 3 stages transformed-Newton steps
+ * and the elements it left to solve_element; LU factorisations. Returns 0; k > 0 if
  * interval k - 1 did not converge (the run stops there); -1 without memory. */
 FDIDENT_EXPORT int car_radau(int n_samples, double dt, double max_step, double rtol, double atol,
               const double *y0, const double *road_coefficients, const double *road,
@@ -117,6 +122,7 @@ FDIDENT_EXPORT int car_radau(int n_samples, double dt, double max_step, double r
   StepControl control;
   step_control_init(&control, ESTIMATE_ORDER, h);
   long long accepted = 0, rejected = 0, forced = 0;
+  int retried = 0; /* the element now tried follows a rejected one */
   memcpy(y, y0, sizeof y);
   memcpy(states, y, sizeof y);
   memset(inc, 0, sizeof inc);
@@ -125,9 +131,11 @@ FDIDENT_EXPORT int car_radau(int n_samples, double dt, double max_step, double r
     wk->el.arg[2] = road_coefficients + 4 * (long long)s;
     double worst = 0.0, tau = 0.0;
     while (tau < dt) {
-      double left = dt - tau, step = h;
-      if (h >= left * (1.0 - 1e-9)) step = left;   /* finish the interval */
-      else if (h > 0.5 * left) step = 0.5 * left; /* two equal pieces, not a sliver */
+      double left = dt - tau, step = left;
+      if (h < left * (1.0 - 1e-9)) { /* equal pieces of the rest, none longer than h */
+        double pieces = ceil(left / h * (1.0 - 1e-9));
+        step = pieces > 1.0 ? left / pieces : left;
+      }
       wk->tau0 = tau;
       for (int i = 0; i < NX; ++i) wk->el.weight[i] = 1.0 / (atol + rtol * fabs(y[i]));
       predict_stages(X, y, inc, step, h_last);
@@ -136,6 +144,7 @@ FDIDENT_EXPORT int car_radau(int n_samples, double dt, double max_step, double r
       if (!(err <= 1.0) && step > h_min) { /* too long (or not converged): shorten, retry */
         ++rejected;
         h = step_rejected(&control, step, err);
+        retried = 1;
         continue;
       }
       if (isnan(r) || r > worst) worst = r;
@@ -147,6 +156,8 @@ FDIDENT_EXPORT int car_radau(int n_samples, double dt, double max_step, double r
       tau = step == left ? dt : tau + step;
       h_last = step;
       h = step_next(h, step, step_accepted(&control, step, err));
+      if (retried) h = fmin(h, step); /* no growth right after a rejection (as RADAU5) */
+      retried = 0;
       h = fmin(fmax(h, h_min), max_step);
     }
     memcpy(states + NX * (long long)(s + 1), y, sizeof y);
@@ -164,6 +175,7 @@ FDIDENT_EXPORT int car_radau(int n_samples, double dt, double max_step, double r
 #if NSTAGES == 3
   stats[7] += wk->el.transformed, stats[8] += wk->el.fallbacks;
 #endif
+  stats[9] += wk->el.factorisations;
   element_free(&wk->el);
   free(wk);
   return status;

@@ -1,14 +1,13 @@
 """The quarter car's compiled integrator: Radau IIA solved to convergence, with error control.
 
-Each output interval [t_k, t_k+1] is split into Radau IIA elements: 2 stages by default
-(c = (1/3, 1), order 3, L-stable: :data:`fdident.integrate.radau.RADAU2`, the scheme of the
-fit's sample map; an embedded order-2 estimate) or 3 (``SolverSettings.radau_stages``: order
-5, :data:`fdident.integrate.radau.RADAU3`, RADAU5's embedded estimate, solved first by
-RADAU5's transformed simplified Newton; docs/model.md, "Order 5"). Their lengths come from
-the shared step-size controller (``fdident/integrate/step_control.h``). The car's balances
-are taken in conservation form, d Q(y)/dt = F(y, t)
-(:meth:`fdident.ride.quarter_car.QuarterCar.balances`), and the stage states Y of an element
-of length h that starts at t_e solve
+Each output interval [t_k, t_k+1] is split into equal Radau IIA elements, none longer than the
+step-size controller asks for (``fdident/integrate/step_control.h``; no growth right after a
+rejected element, as in RADAU5): 3 stages by default (``SolverSettings.radau_stages``: order 5,
+:data:`fdident.integrate.radau.RADAU3`, RADAU5's embedded estimate; docs/model.md, "Order 5")
+or 2 (c = (1/3, 1), order 3, L-stable: :data:`fdident.integrate.radau.RADAU2`, the scheme of
+the fit's sample map; an embedded order-2 estimate). The car's balances are taken in
+conservation form, d Q(y)/dt = F(y, t) (:meth:`fdident.ride.quarter_car.QuarterCar.balances`),
+and the stage states Y of an element of length h that starts at t_e solve
 
     G(Y; y_in) = M(y_in)⁻¹·(Q(Y_i) − Q(y_in) − h·Σ_j a_ij·F(Y_j, t_e + c_j h)) = 0,
     y_out = Y_s,
@@ -17,16 +16,21 @@ with M = ∂Q/∂y, so that G is in state units (m, m/s, MPa, cm³). The road en
 stage times through the interval's cubic Hermite polynomial, as in the CVODES integrator.
 
 Every element is solved by the element solver of all of fdident's Radau integrators
-(``fdident/integrate/radau_element.h``): simplified Newton with the factors of the last
-Jacobian first, full Newton with a line search, new guesses and sub-elements when that fails.
-Its residual is measured in the units of the error control: converged when
+(``fdident/integrate/radau_element.h``). With 3 stages, first by RADAU5's transformed
+simplified Newton on I⊗A − h·A_RK⊗B, A = M(y_in)⁻¹·M(Y₃), B = M(y_in)⁻¹·∂F/∂y(Y₃) taken at
+the end of an element's first guess and held for the elements after while Newton contracts
+fast, its LU factors (one real, one complex NX × NX system) kept while the element length
+is unchanged; where that does not converge, again with A and B taken now, then by full
+Newton. With 2 stages, simplified Newton with the factors of the last exact Jacobian, then
+full Newton with a line search, new guesses and sub-elements. Every path ends on the same
+residual test, in the units of the error control: converged when
 
-    max_i |G_i| / (atol + rtol·|y_in,i|) ≤ NEWTON_FRACTION = 0.01,
+    max_i |G_i| / (atol + rtol·|y_in,i|) ≤ NEWTON_FRACTION = 0.03,
 
-so the Newton error is at most 1 % of the error each element may make (rtol =
-``radau_tolerance``, atol = rtol/100; at the default 2.5e-5, |G_i| ≤ 2.5e-9 + 2.5e-7·|y_in,i|
-in state units). A run in which any element does not converge raises
-:class:`fdident.errors.SimulationError` naming the time (never a silent result).
+so the Newton error is at most 3 % of the error each element may make (rtol =
+``SolverSettings.element_tolerance``, atol = rtol/100; at the 3-stage default 1e-4,
+|G_i| ≤ 3e-8 + 3e-6·|y_in,i| in state units). A run in which any element does not converge
+raises :class:`fdident.errors.SimulationError` naming the time (never a silent result).
 
 G, ∂G/∂Y and the car's outputs are CasADi SX functions generated to C and compiled with
 the driver ``radau_car.c`` once per car and damper model
@@ -43,7 +47,7 @@ import numpy as np
 
 from fdident.errors import SimulationError
 from fdident.integrate.build import shared_library
-from fdident.integrate.elements import generated_c
+from fdident.integrate.elements import FAST_POW, generated_c
 from fdident.integrate.radau import (
     RADAU3_ESTIMATE,
     RADAU3_GAMMA0,
@@ -52,8 +56,9 @@ from fdident.integrate.radau import (
 )
 
 #: Converged: largest stage residual, each state's in units of its error tolerance
-#: atol + rtol·|y_in| (passed to ``radau_car.c``).
-NEWTON_FRACTION = 0.01
+#: atol + rtol·|y_in| (passed to ``radau_car.c``). 0.03 (RADAU5's largest default) rather than
+#: 0.01: 13 % less CPU on bench_qcm.py, its errors unchanged.
+NEWTON_FRACTION = 0.03
 #: Number of car outputs (QuarterCar._equations) evaluated per sample.
 N_OUTPUTS = 6
 
@@ -68,6 +73,7 @@ _STATS = (
     "elements_above_tolerance",
     "transformed_iterations",
     "transformed_fallbacks",
+    "factorisations",
 )
 
 
@@ -127,13 +133,20 @@ def element_functions(car, stages: int = 2) -> list[ca.Function]:
         ca.Function("car_out", [state, x0, p], [ca.densify(outputs)]),
     ]
     if stages == 3:
-        # Ĵ = M⁻¹·∂F/∂y at y_in: the stage Jacobian ∂G/∂Y there is I − h·A⊗Ĵ, the matrix of
-        # the transformed simplified Newton (radau_car.c).
-        jac = ca.densify(ca.solve(scale, ca.jacobian(flux_in, y_in)))
-        functions.append(ca.Function("car_jac", args, [jac]))
+        # The matrices of the transformed simplified Newton (radau_car.c): the stage Jacobian
+        # ∂G/∂Y with the mass and ∂F/∂y of every stage taken at the last, Y₃, is I⊗A − h·A⊗B,
+        # A = M(y_in)⁻¹·M(Y₃), B = M(y_in)⁻¹·∂F/∂y(Y₃). Taken at the end of the element's first
+        # guess (not at y_in), a quarter fewer elements leave it for full Newton.
+        end = stage[2]
+        q_end, flux_end = car.balances(end, elevation_at(road, tau0 + h), car_p, damper_p)
+        mass_end = ca.jacobian(q_end, end)
+        mass = ca.densify(ca.solve(scale, mass_end))
+        jac = ca.densify(ca.solve(scale, ca.jacobian(flux_end, end)))
+        functions.append(ca.Function("car_jac", args, [mass, jac]))
         # The estimate before its filter, M⁻¹·(h·F(y_in) + Σ d_i ΔQ_i): with the real system
-        # E₁ = λ/h·I − Ĵ of the transformed Newton (λ = 1/γ₀), err = E₁⁻¹·(this)/h, the same
-        # as car_err without evaluating ∂F/∂y again.
+        # E₁ = λ/h·A − B of the transformed Newton (λ = 1/γ₀), err = E₁⁻¹·(this)/h, that is
+        # (M(Y₃) − γ₀h·∂F/∂y(Y₃))⁻¹·γ₀·(h·F(y_in) + Σ d_i ΔQ_i): car_err's estimate with the
+        # filter's matrices at Y₃ (those held), without evaluating ∂F/∂y again.
         functions.append(ca.Function("car_raw", args, [ca.solve(scale, combination)]))
     return functions
 
@@ -146,8 +159,8 @@ def library_sources(car, stages: int = 2) -> dict[str, str]:
                f"{tableau(stages).c_defines()}"
                f"{transformation_defines() if stages == 3 else ''}")  # fmt: skip
     driver = files("fdident.ride").joinpath("radau_car.c").read_text()
-    return {"radau_car_element.c": generated_c("radau_car", element_functions(car, stages)),
-            "radau_car.c": defines + driver}  # fmt: skip
+    element = generated_c("radau_car", element_functions(car, stages), FAST_POW)
+    return {"radau_car_element.c": element, "radau_car.c": defines + driver}
 
 
 class RadauCar:
@@ -222,7 +235,8 @@ class RadauCar:
         stats = np.zeros(len(_STATS), dtype=np.int64)
         status = self._lib.car_radau(
             ctypes.c_int(n), ctypes.c_double(step), ctypes.c_double(solver.max_step),
-            ctypes.c_double(solver.radau_tolerance), ctypes.c_double(0.01 * solver.radau_tolerance),
+            ctypes.c_double(solver.element_tolerance),
+            ctypes.c_double(0.01 * solver.element_tolerance),
             y0.ctypes.data_as(_DOUBLE_P), hermite.ctypes.data_as(_DOUBLE_P),
             road.ctypes.data_as(_DOUBLE_P), p.ctypes.data_as(_DOUBLE_P),
             states.ctypes.data_as(_DOUBLE_P), outputs.ctypes.data_as(_DOUBLE_P),

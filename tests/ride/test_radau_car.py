@@ -11,6 +11,7 @@ from fdident.model.damper import DamperModel
 from fdident.parameters import NAMES
 from fdident.ride.config import QuarterCarConfig, SolverSettings
 from fdident.ride.quarter_car import QuarterCar
+from fdident.ride.radau_car import element_functions, elevation_at
 from fdident.ride.roads import (
     REFERENCE_SPATIAL_FREQUENCY,
     WAVINESS,
@@ -31,8 +32,8 @@ def fd_model():
 
 @pytest.mark.parametrize(
     "radau",
-    [SolverSettings(), SolverSettings(radau_stages=3, radau_tolerance=5e-5)],
-    ids=["2 stages, default", "3 stages, 5e-5"],
+    [SolverSettings(), SolverSettings(radau_stages=2)],
+    ids=["3 stages, default", "2 stages, its default"],
 )
 def test_radau_is_as_accurate_as_cvodes_at_its_default_tolerances(tab1, fd_model, radau):
     # E-F at 20 m/s: the wheel lifts off and the end stops engage (the hardest case).
@@ -78,6 +79,40 @@ def test_conservation_form_is_the_cvodes_ode(tab1, fd_model):
             ode(state, [0, 0.01, 0, 0, 0], np.concatenate([carp, tab1.vector()]), 0.0)
         ).ravel()
         np.testing.assert_allclose(derivative, expected, rtol=1e-9, atol=1e-9)
+
+
+def test_the_transformed_newton_matrices_are_taken_at_the_elements_end(tab1, fd_model):
+    """car_jac (3 stages): A = M(y_in)⁻¹·M(Y₃) and B = M(y_in)⁻¹·∂F/∂y(Y₃) of the FD car, the
+    matrices of I⊗A − hA⊗B, from the balances directly. At y_in they differ (checked), so
+    matrices taken there would fail this test."""
+    car = QuarterCar(fd_model)
+    jac = element_functions(car, 3)[4]
+    carp = car.car_vector(tab1)
+    p = np.concatenate([carp, tab1.vector()])
+    y = ca.SX.sym("y", car.n_states)
+    road, h = np.array([0.01, 0.2, -3.0, 40.0]), 2e-3
+    matrices = {}
+    for name, elevation in (("in", road[0]), ("end", elevation_at(road, h))):
+        storage, flux = car.balances(y, elevation, carp, tab1.vector())
+        matrices[name] = ca.Function(name, [y], [ca.jacobian(storage, y), ca.jacobian(flux, y)])
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        y_in = np.concatenate(
+            [rng.normal(0, 0.02, 2), rng.normal(0, 0.5, 2), 2.0 + rng.uniform(-1, 3, 3), [0.5]]
+        )
+        end = y_in + np.concatenate([[0.001, 0.002, 0.3, -0.4], rng.uniform(-0.8, 0.8, 3), [0.05]])
+        X = np.concatenate([y_in + (end - y_in) / 3, y_in + 2 * (end - y_in) / 3, end])
+        mass, jacobian = (np.asarray(v) for v in jac(X, y_in, road, p, h, 0.0))
+        m_in, f_in = (np.asarray(v) for v in matrices["in"](y_in))
+        m_end, f_end = (np.asarray(v) for v in matrices["end"](end))
+        np.testing.assert_allclose(mass, np.linalg.solve(m_in, m_end), rtol=1e-9, atol=1e-12)
+        assert np.abs(mass - np.eye(car.n_states)).max() > 1e-3  # M(Y₃) is not M(y_in)
+        expected = np.linalg.solve(m_in, f_end)
+        np.testing.assert_allclose(
+            jacobian, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max()
+        )
+        at_start = np.linalg.solve(m_in, f_in)
+        assert np.abs(at_start - expected).max() > 1e-3 * np.abs(expected).max()
 
 
 class NanDamper:

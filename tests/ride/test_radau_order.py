@@ -9,6 +9,7 @@ solution's error) and bound the element's true error.
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -16,7 +17,7 @@ from fdident.integrate.radau import transformation
 from fdident.parameters import ParameterSet
 from fdident.ride.config import QuarterCarConfig, SolverSettings
 from fdident.ride.quarter_car import LinearDamper, QuarterCar
-from fdident.ride.radau_car import element_functions
+from fdident.ride.radau_car import element_functions, elevation_at
 
 DT = 0.01  # sample interval [s]
 FREQUENCY = 3.0  # road [Hz]
@@ -103,14 +104,37 @@ def test_the_radau5_estimate_is_fourth_order_and_bounds_the_true_error(case):
     assert all(abs(r - 4) < 0.3 for r in ratios), ratios
     for estimate, true in zip(estimates, true_errors, strict=True):
         assert np.max(true) < np.max(estimate)
-    # What the C computes: the same estimate from the transformed Newton's real system
-    # E1 = λ/h·I − Ĵ (λ = 1/γ₀) and the unfiltered combination.
+    # What the C computes (radau_car.c): the combination M_in⁻¹·(h·F(y_in) + Σ d_i·ΔQ_i)
+    # filtered by the transformed Newton's real system E1 = λ/h·A − B (λ = 1/γ₀), where
+    # A = M_in⁻¹·M(Y₃) and B = M_in⁻¹·∂F/∂y(Y₃) are taken at the element's end (and held from
+    # element to element while Newton converges fast): (M(Y₃) − γ₀h·∂F/∂y(Y₃))⁻¹·γ₀·(..).
+    # Also fourth order, also above the true error.
     jac, raw = functions[4], functions[5]
-    h = DT / 4
-    X = solve(functions, y, road, p, h, 0.0, 3)
-    e1 = transformation()[2][0, 0] / h * np.eye(4) - np.asarray(jac(X, y, road, p, h, 0.0))
-    from_c = np.linalg.solve(e1, np.asarray(raw(X, y, road, p, h, 0.0)).ravel()) / h
-    np.testing.assert_allclose(np.abs(from_c), estimates[1], rtol=1e-9, atol=1e-16)
+    lam = transformation()[2][0, 0]
+    from_c = []
+    for h in (DT / 2, DT / 4, DT / 8):
+        X = solve(functions, y, road, p, h, 0.0, 3)
+        mass, jacobian = (np.asarray(v) for v in jac(X, y, road, p, h, 0.0))
+        e1 = lam / h * mass - jacobian
+        from_c.append(
+            np.abs(np.linalg.solve(e1, np.asarray(raw(X, y, road, p, h, 0.0)).ravel()) / h)
+        )
+    largest = [np.max(e) for e in from_c]
+    ratios = (np.log2(largest[0] / largest[1]), np.log2(largest[1] / largest[2]))
+    assert all(abs(r - 4) < 0.3 for r in ratios), ratios
+    for estimate, true in zip(from_c, true_errors, strict=True):
+        assert np.max(true) < np.max(estimate)
+    # A and B against the car's balances directly, at the end of the element of length DT/8
+    n_car = len(car.CAR_PARAMETERS)
+    state = ca.SX.sym("y", 4)
+    balances = {}
+    for name, elevation in (("in", road[0]), ("end", elevation_at(road, DT / 8))):
+        q, f = car.balances(state, elevation, p[:n_car], p[n_car:])
+        balances[name] = ca.Function(name, [state], [ca.jacobian(q, state), ca.jacobian(f, state)])
+    mass_in = np.asarray(balances["in"](y)[0])
+    mass_end, flux_end = (np.asarray(v) for v in balances["end"](X[-4:]))
+    np.testing.assert_allclose(mass, np.linalg.solve(mass_in, mass_end), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(jacobian, np.linalg.solve(mass_in, flux_end), rtol=1e-9)
 
 
 def test_three_stages_need_fewer_elements_for_the_same_error(case):
