@@ -46,8 +46,8 @@ typedef struct {
 } Car;
 
 #if NSTAGES == 3
-casadi_function car_jac, car_raw;
-casadi_work car_jac_work, car_raw_work;
+casadi_function car_jac, car_raw, car_raw2;
+casadi_work car_jac_work, car_raw_work, car_raw2_work;
 #endif
 
 /* The element from y over h, stages in X (a guess on entry): with 3 stages the transformed
@@ -61,18 +61,8 @@ static double car_element(Car *wk, double *X, const double *y, double h) {
 #endif
 }
 
-/* Weighted error norm of the embedded estimate over the element just solved (<= 1: accept). */
-static double error_norm(Car *wk, const double *X, const double *yin, double h) {
-  double e[NX];
-  casadi_real *res[1];
-  res[0] = e;
-#if NSTAGES == 3
-  if (wk->el.e_valid) { /* err = E1^-1 M^-1 (h F(y_in) + sum d_i dQ_i) / h */
-    element_call(&wk->el, car_raw, X, yin, h, res);
-    filter_estimate(&wk->el, e, h);
-  } else
-#endif
-    element_call(&wk->el, car_err, X, yin, h, res);
+/* Largest ratio of the error e to its tolerance over the element from yin to X. */
+static double weighted(const Car *wk, const double *e, const double *X, const double *yin) {
   double worst = 0.0;
   for (int i = 0; i < NX; ++i) {
     double size = fmax(fabs(yin[i]), fabs(X[(NSTAGES - 1) * NX + i]));
@@ -81,6 +71,33 @@ static double error_norm(Car *wk, const double *X, const double *yin, double h) 
     if (ratio > worst) worst = ratio;
   }
   return worst;
+}
+
+/* Weighted error norm of the embedded estimate over the element just solved (<= 1: accept).
+ * With 3 stages, after a rejected element (`again`) an estimate above 1 is taken again with
+ * F at y_in + err (RADAU5's second estimate for the first and rejected steps). */
+static double error_norm(Car *wk, const double *X, const double *yin, double h, int again) {
+  double e[NX];
+  casadi_real *res[1];
+  res[0] = e;
+#if NSTAGES == 3
+  if (wk->el.e_valid) { /* err = E1^-1 M^-1 (h F(y_in) + sum d_i dQ_i) / h */
+    element_call(&wk->el, car_raw, X, yin, h, res);
+    filter_estimate(&wk->el, e, h);
+    double worst = weighted(wk, e, X, yin);
+    if (!(worst > 1.0) || !again) return worst;
+    double first[NX];
+    memcpy(first, e, sizeof first);
+    wk->el.arg[6] = first;
+    element_call(&wk->el, car_raw2, X, yin, h, res);
+    filter_estimate(&wk->el, e, h);
+    return weighted(wk, e, X, yin);
+  }
+#else
+  (void)again;
+#endif
+  element_call(&wk->el, car_err, X, yin, h, res);
+  return weighted(wk, e, X, yin);
 }
 
 /* Drive the car through n_samples sample intervals of dt seconds. road_coefficients holds 4
@@ -98,9 +115,9 @@ FDIDENT_EXPORT int car_radau(int n_samples, double dt, double max_step, double r
               const double *p, double *states, double *outputs, double *residual,
               long long *stats) {
 #if NSTAGES == 3
-  casadi_work *const works[6] = {car_g_work, car_gj_work, car_err_work, car_out_work,
-                                 car_jac_work, car_raw_work};
-  const int n_works = 6;
+  casadi_work *const works[7] = {car_g_work, car_gj_work, car_err_work, car_out_work,
+                                 car_jac_work, car_raw_work, car_raw2_work};
+  const int n_works = 7;
 #else
   casadi_work *const works[4] = {car_g_work, car_gj_work, car_err_work, car_out_work};
   const int n_works = 4;
@@ -140,7 +157,7 @@ FDIDENT_EXPORT int car_radau(int n_samples, double dt, double max_step, double r
       for (int i = 0; i < NX; ++i) wk->el.weight[i] = 1.0 / (atol + rtol * fabs(y[i]));
       predict_stages(X, y, inc, step, h_last);
       double r = car_element(wk, X, y, step);
-      double err = r <= NEWTON_FRACTION ? error_norm(wk, X, y, step) : INFINITY;
+      double err = r <= NEWTON_FRACTION ? error_norm(wk, X, y, step, retried) : INFINITY;
       if (!(err <= 1.0) && step > h_min) { /* too long (or not converged): shorten, retry */
         ++rejected;
         h = step_rejected(&control, step, err);

@@ -148,6 +148,11 @@ def element_functions(car, stages: int = 2) -> list[ca.Function]:
         # (M(Y₃) − γ₀h·∂F/∂y(Y₃))⁻¹·γ₀·(h·F(y_in) + Σ d_i ΔQ_i): car_err's estimate with the
         # filter's matrices at Y₃ (those held), without evaluating ∂F/∂y again.
         functions.append(ca.Function("car_raw", args, [ca.solve(scale, combination)]))
+        # RADAU5's second estimate after a rejected element: the same with F at y_in + err.
+        shift = ca.SX.sym("err", n_x)
+        _, flux_shifted = car.balances(y_in + shift, elevation_at(road, tau0), car_p, damper_p)
+        shifted = combination + h * (flux_shifted - flux_in)
+        functions.append(ca.Function("car_raw2", [*args, shift], [ca.solve(scale, shifted)]))
     return functions
 
 

@@ -137,6 +137,30 @@ def test_the_radau5_estimate_is_fourth_order_and_bounds_the_true_error(case):
     np.testing.assert_allclose(jacobian, np.linalg.solve(mass_in, flux_end), rtol=1e-9)
 
 
+def test_the_second_estimate_takes_the_flux_at_the_shifted_start(case):
+    """car_raw2 (RADAU5's estimate after a rejection): car_raw with F(y_in) replaced by
+    F(y_in + err), against the car's balances directly."""
+    car, hermite, p, y0, _ = case
+    functions = element_functions(car, 3)
+    raw, raw2 = functions[5], functions[6]
+    road, h = hermite[:, 3], DT / 2
+    X = solve(functions, y0, road, p, h, 0.0, 3)
+    shift = np.array([1e-3, -2e-3, 0.05, 0.3])
+    n_car = len(car.CAR_PARAMETERS)
+    state = ca.SX.sym("y", 4)
+    storage, flux = car.balances(state, road[0], p[:n_car], p[n_car:])
+    balances = ca.Function("b", [state], [ca.jacobian(storage, state), flux])
+    mass, f_in = (np.asarray(v) for v in balances(y0))
+    f_shifted = np.asarray(balances(y0 + shift)[1])
+    first = np.asarray(raw(X, y0, road, p, h, 0.0)).ravel()
+    expected = first + h * np.linalg.solve(mass, (f_shifted - f_in).ravel())
+    np.testing.assert_allclose(np.asarray(raw2(X, y0, road, p, h, 0.0, shift)).ravel(), expected,
+                               rtol=1e-9, atol=1e-15)  # fmt: skip
+    np.testing.assert_allclose(np.asarray(raw2(X, y0, road, p, h, 0.0, 0 * shift)).ravel(), first,
+                               rtol=1e-12, atol=1e-18)  # fmt: skip
+    assert np.abs(expected - first).max() > 1e-3 * np.abs(first).max()
+
+
 def test_three_stages_need_fewer_elements_for_the_same_error(case):
     """The compiled car (error control) at one tolerance: the order-5 elements are longer."""
     _, _, _, _, reference = case
