@@ -468,7 +468,7 @@ static inline double transformed_newton(Element *el, double *X, const double *y,
  * too, solve_element from the same guess. Every path meets the same residual test. Returns
  * the norm at X. */
 static inline double transformed_solve(Element *el, double *X, const double *xin, double h) {
-  double guess[NS], rate;
+  double guess[NS], rate = 0.0;
   memcpy(guess, X, sizeof guess);
   el->j_fresh = 0;
   if (!el->j_valid || !el->j_keep) transformed_jacobian(el, X, xin, h), el->j_fresh = 1;
