@@ -108,7 +108,7 @@ typedef struct {
   long long newton, simplified, jacobians, restarts, factorisations; /* counts */
 #if NSTAGES == 3
   casadi_function *jac; /* (X, x_in) -> A, B (NX x NX each) for transformed_newton, or NULL */
-  double M3[NX * NX], J3[NX * NX]; /* the held M, J (if j_valid); j_fresh: taken now */
+  double M3[NX * NX], J3[NX * NX]; /* the held A, B (if j_valid); j_fresh: taken now */
   int j_valid, j_fresh, j_keep;
   double E1[NX * NX], E2r[NX * NX], E2i[NX * NX]; /* LU of its systems (h_e) */
   int p1[NX], p2[NX], e_valid;
