@@ -217,7 +217,7 @@ class RadauCar:
             Sample interval [s].
         solver
             :class:`fdident.ride.config.SolverSettings`: elements at most ``max_step``
-            long, error per element within ``radau_tolerance`` (relative) and 1 % of it
+            long, error per element within ``element_tolerance`` (relative) and 1 % of it
             (absolute, state units).
 
         Returns

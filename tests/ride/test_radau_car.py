@@ -9,7 +9,7 @@ import pytest
 from fdident.errors import ConfigError, SimulationError
 from fdident.model.damper import DamperModel
 from fdident.parameters import NAMES
-from fdident.ride.config import QuarterCarConfig, SolverSettings
+from fdident.ride.config import RADAU_TOLERANCES, QuarterCarConfig, SolverSettings
 from fdident.ride.quarter_car import QuarterCar
 from fdident.ride.radau_car import element_functions, elevation_at
 from fdident.ride.roads import (
@@ -113,6 +113,18 @@ def test_the_transformed_newton_matrices_are_taken_at_the_elements_end(tab1, fd_
         )
         at_start = np.linalg.solve(m_in, f_in)
         assert np.abs(at_start - expected).max() > 1e-3 * np.abs(expected).max()
+
+
+def test_the_default_element_tolerance_follows_the_stages():
+    """Unset, radau_tolerance is the ladder's choice for the stage count (RADAU_TOLERANCES);
+    set, it is used as given, with either stage count."""
+    assert SolverSettings().radau_stages == 3
+    assert SolverSettings().element_tolerance == RADAU_TOLERANCES[3] == 1e-4
+    assert SolverSettings(radau_stages=2).element_tolerance == RADAU_TOLERANCES[2] == 2.5e-5
+    for stages in (2, 3):
+        solver = SolverSettings(radau_stages=stages, radau_tolerance=3e-5)
+        solver.validate()
+        assert solver.element_tolerance == 3e-5
 
 
 class NanDamper:
