@@ -32,7 +32,7 @@
  *                       element's guess, held for the elements after while Newton contracts
  *                       at least THETA_KEEP-fold per step; its factors (transformed_factor:
  *                       one real and one complex NX system) kept while h is unchanged. Where
- *                       it fails, again with (A, B) taken now, then solve_element;
+ *                       it fails, again with (A, B) taken now, then refreshing_newton;
  *   refreshing_newton   Newton steps that refresh dG/dX only when max|G| falls by less than
  *                       REFRESH per step (MAX_STEPS), then solve_element from the guess.
  *
@@ -393,6 +393,8 @@ static inline double solve_element(Element *el, double *X, const double *xin, do
                           at least this much */
 #endif
 
+static inline double refreshing_newton(Element *el, double *X, const double *xin, double h);
+
 /* A and B of the stage Jacobian I (x) A - h A_RK (x) B from el->jac at the stages X (the
  * quarter car: A = M(x_in)^-1 M(X_3), B = M(x_in)^-1 dF/dy(X_3)), held for the elements after;
  * the factors of their systems are then out of date. */
@@ -465,8 +467,9 @@ static inline double transformed_newton(Element *el, double *X, const double *y,
  * Newton with the A, B held from an earlier element while that converged fast (no step
  * shrank the residual less than THETA_KEEP-fold), its factors kept while h is unchanged; if
  * it does not converge, again with A, B taken at this guess (j_fresh), and if that fails
- * too, solve_element from the same guess. Every path meets the same residual test. Returns
- * the norm at X. */
+ * too, refreshing_newton (full Newton, dG/dX refreshed only where it contracts slowly, then
+ * solve_element) from the same guess. Every path meets the same residual test. Returns the
+ * norm at X. */
 static inline double transformed_solve(Element *el, double *X, const double *xin, double h) {
   double guess[NS], rate = 0.0;
   memcpy(guess, X, sizeof guess);
@@ -486,7 +489,7 @@ static inline double transformed_solve(Element *el, double *X, const double *xin
   ++el->fallbacks;
   el->j_keep = 0;
   memcpy(X, guess, sizeof guess);
-  return solve_element(el, X, xin, h, 0);
+  return refreshing_newton(el, X, xin, h);
 }
 
 /* RADAU5's filter of an estimate e = M(x_in)^-1 (h F(x_in) + sum d_i dQ_i) with the
