@@ -20,6 +20,7 @@ an error that names the key and the file.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -218,8 +219,20 @@ class ParameterSet(Mapping[str, float]):
 # YAML ----------------------------------------------------------------------------------------
 
 
+class _Loader(yaml.SafeLoader):
+    """The safe loader with YAML 1.2's floats: ``1e-4`` and ``2E5`` are numbers (YAML 1.1,
+    PyYAML's default, needs a dot in the mantissa and reads them as text)."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+
 def read_yaml_mapping(path: str | Path, error=ParameterError) -> dict[str, Any]:
-    """Read a YAML file whose top level must be a mapping."""
+    """Read a YAML file whose top level must be a mapping (floats as YAML 1.2 writes them)."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -228,7 +241,7 @@ def read_yaml_mapping(path: str | Path, error=ParameterError) -> dict[str, Any]:
     except UnicodeDecodeError as exc:
         raise error(f"not UTF-8 text (byte {exc.start})", file=path) from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_Loader)  # a SafeLoader
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else None

@@ -143,7 +143,14 @@ class SolverSettings:
         return RADAU_TOLERANCES[self.radau_stages]
 
     def validate(self) -> None:
-        """Raise :class:`ConfigError` for non-positive tolerances or step caps."""
+        """Raise :class:`ConfigError` for non-numbers, non-positive tolerances or step caps."""
+        for key in ("relative_tolerance", "absolute_tolerance", "max_steps", "radau_tolerance",
+                    "max_step", "radau_stages"):  # fmt: skip
+            value = getattr(self, key)
+            if not (value is None and key == "radau_tolerance") and (
+                isinstance(value, bool) or not isinstance(value, (int, float))
+            ):
+                raise ConfigError(f"solver.{key} must be a number, got {value!r}")
         if not (self.relative_tolerance > 0 and self.absolute_tolerance > 0):
             raise ConfigError("solver tolerances must be positive")
         if not (int(self.max_steps) == self.max_steps and self.max_steps > 0):

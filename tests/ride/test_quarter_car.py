@@ -144,3 +144,17 @@ def test_unilateral_tyre_never_pulls(tab1):
     assert result.lift_off_fraction > 0
     assert np.min(result.tyre_force) >= 0.0
     assert np.min(result.linear_tyre_force) < 0.0
+
+
+def test_solver_settings_read_exponent_floats_and_name_a_non_number(tmp_path):
+    """``1e-4`` is a float in YAML 1.2 but text in PyYAML's YAML 1.1: it must load as the
+    number a user means; a word must be a named error with the file, not a TypeError."""
+    good = tmp_path / "qcm.yaml"
+    good.write_text("solver:\n  radau_tolerance: 1e-4\n  max_step: 5E-4\n", encoding="utf-8")
+    config = load_quarter_car(good)
+    assert config.solver.radau_tolerance == 1e-4 and config.solver.max_step == 5e-4
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("solver:\n  radau_tolerance: tight\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match="radau_tolerance must be a number") as error:
+        load_quarter_car(bad)
+    assert str(bad) in str(error.value)
