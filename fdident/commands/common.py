@@ -65,19 +65,25 @@ def measured_run_simulator(simulator: Simulator, params,
     conditions it (:func:`fdident.rig.conditioning.condition_run`), with periodic pre-roll.
     ``params`` is one :class:`ParameterSet`, or a callable of the run name giving each run
     its own (its group and conditions). What was applied is kept per run name in
-    ``simulate_run.conditioning``."""
+    ``simulate_run.conditioning``; ``simulate_run.conditioned(run)`` conditions a run once
+    (for other parameter sets through the same input, e.g. a prediction band)."""
     from fdident.rig.conditioning import condition_run
 
     applied = {}
     params_of = params if callable(params) else (lambda name: params)
 
+    def conditioned(run):
+        if run.name not in applied:
+            applied[run.name] = condition_run(run, input_cutoff)
+        return applied[run.name]
+
     def simulate_run(run):
-        conditioned = condition_run(run, input_cutoff)
-        applied[run.name] = conditioned
-        return simulator.run_measured(params_of(run.name), run.time, conditioned.displacement,
-                                      frequency=conditioned.frequency)  # fmt: skip
+        inputs = conditioned(run)
+        return simulator.run_measured(params_of(run.name), run.time, inputs.displacement,
+                                      frequency=inputs.frequency)  # fmt: skip
 
     simulate_run.conditioning = applied
+    simulate_run.conditioned = conditioned
     return simulate_run
 
 

@@ -77,9 +77,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return parser
 
 
-def prediction_bands(args, traces, params, simulator, cutoff, per_run: bool):
+def prediction_bands(args, traces, params, simulator, simulate_run, per_run: bool):
     """The report's :class:`~fdident.analysis.prediction.ReportBands` and ``None``, or
-    ``None`` and why there is no band (``--band`` not given: neither)."""
+    ``None`` and why there is no band (``--band`` not given: neither). Every parameter set
+    is simulated through the inputs ``simulate_run`` conditioned (its ``conditioned``: each
+    run once, for the band and the report)."""
     if args.band is None:
         return None, None
     if per_run or args.group:
@@ -87,20 +89,18 @@ def prediction_bands(args, traces, params, simulator, cutoff, per_run: bool):
     from fdident.analysis.prediction import report_bands
     from fdident.analysis.report import default_loop_runs
     from fdident.bands import read_uncertainty
-    from fdident.rig.conditioning import condition_run
 
     uncertainty, reason = read_uncertainty(args.params, args.band_method)
     if uncertainty is None:
         return None, reason
-    conditioned = {run.name: condition_run(run, cutoff) for run in traces}  # once, not per set
 
     def simulate_with(parameters):
-        def simulate_run(run):
-            c = conditioned[run.name]
+        def simulate_run_with(run):
+            c = simulate_run.conditioned(run)
             return simulator.run_measured(parameters, run.time, c.displacement,
                                           frequency=c.frequency)  # fmt: skip
 
-        return simulate_run
+        return simulate_run_with
 
     loops = args.loops or default_loop_runs(traces)
     return report_bands(traces, params, uncertainty, simulate_with, loops, peaks=args.peaks,
@@ -152,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
     # each run with its own condition (and group) when the folder has conditions.csv
     run_params = params if conditions is None else per_run.__getitem__
     simulate_run = measured_run_simulator(simulator, run_params, cutoff)
-    bands, band_note = prediction_bands(args, traces, params, simulator, cutoff,
+    bands, band_note = prediction_bands(args, traces, params, simulator, simulate_run,
                                         conditions is not None)  # fmt: skip
     report = heatmap_report(
         traces, params, args.out, simulate_run, loop_runs=args.loops, peaks=args.peaks,

@@ -46,7 +46,9 @@ displacement at the test frequency.
 
 from __future__ import annotations
 
+import hashlib
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -200,6 +202,18 @@ def condition_run(run, setting: str | float = AUTO) -> InputConditioning:
     fixed zero-phase low-pass cutoff [Hz], or 0 for none.
     """
     setting = check_setting(setting)
+    key = _cache_key(run, setting)
+    cached = _CACHE.get(key)
+    if cached is not None:
+        _CACHE.move_to_end(key)
+        return cached
+    conditioned = _condition(run, setting)
+    conditioned.displacement.setflags(write=False)  # shared by every caller of the record
+    _remember(key, conditioned)
+    return conditioned
+
+
+def _condition(run, setting) -> InputConditioning:
     time = np.asarray(run.time, dtype=float)
     x = np.asarray(run.displacement, dtype=float)
     force = np.asarray(run.force, dtype=float)
@@ -210,17 +224,57 @@ def condition_run(run, setting: str | float = AUTO) -> InputConditioning:
         cutoff = min(float(setting), MAX_CUTOFF_RATE * rate) if setting else 0.0
         return InputConditioning(x_out, setting, cutoff, (), float(run.frequency), 0, drive)
     frequency = measured_frequency(run)
-    x_lines, lines = remove_lines(time, x, force, frequency)
-    harmonics = significant_harmonics(time, x_lines, frequency)
+    # The basis of every harmonic fit below (the first 40 harmonics' sines and cosines on the
+    # record's time stamps) computed once; each fit takes its leading columns.
+    harmonics_basis = _HarmonicBasis(time, frequency, _harmonic_count(time, frequency))
+    x_lines, lines, trend_fit = _remove_lines(time, x, force, frequency, harmonics_basis)
+    harmonics = _significant_harmonics(time, x_lines, frequency, harmonics_basis)
     rate = 1.0 / float(np.median(np.diff(time)))
     kept = [line.frequency for line in lines if not line.removed]
     cutoff = min(max(CUTOFF_PER_HARMONIC * harmonics * frequency,
                      MIN_CUTOFF_HARMONICS * frequency,
                      CUTOFF_PER_HARMONIC * max(kept, default=0.0)),
                  MAX_CUTOFF_RATE * rate)  # fmt: skip
-    x_out = periodic_lowpass(time, x_lines, frequency, cutoff)
-    drive = _drive_note(run, time, x_out, frequency)
+    # x unchanged by the lines: the low-pass's trend is the candidates' fit of the same samples
+    reuse = trend_fit if not any(line.removed for line in lines) else None
+    x_out = _periodic_lowpass(time, x_lines, frequency, cutoff, harmonics_basis, reuse)
+    drive = _drive_note(run, time, x_out, frequency, harmonics_basis)
     return InputConditioning(x_out, AUTO, cutoff, tuple(lines), frequency, harmonics, drive)
+
+
+#: Conditioned records kept (by content, :func:`condition_run`), at most this many samples in
+#: all (8 bytes each): a fit and its report, or a band's parameter sets, condition each record
+#: once.
+CACHE_SAMPLES = 4_000_000
+_CACHE: OrderedDict = OrderedDict()
+
+
+def _cache_key(run, setting) -> tuple:
+    """What :func:`_condition` reads of ``run``: its channels (by digest), plan frequency and
+    velocity column; with the name and file of its error messages."""
+    digest = hashlib.blake2b(digest_size=20)
+    channels = [run.time, run.displacement, run.force]
+    if not run.velocity_derived:
+        channels.append(run.velocity)
+    for channel in channels:
+        values = np.ascontiguousarray(channel, dtype=float)
+        digest.update(str(values.shape).encode())
+        digest.update(memoryview(values).cast("B"))
+    return (setting, float(run.frequency), bool(run.velocity_derived), str(run.name),
+            str(run.source), digest.digest())  # fmt: skip
+
+
+def _remember(key, conditioned: InputConditioning) -> None:
+    _CACHE[key] = conditioned
+    total = sum(item.displacement.size for item in _CACHE.values())
+    while total > CACHE_SAMPLES and len(_CACHE) > 1:
+        _, dropped = _CACHE.popitem(last=False)
+        total -= dropped.displacement.size
+
+
+def clear_cache() -> None:
+    """Forget every conditioned record (:func:`condition_run` conditions each anew)."""
+    _CACHE.clear()
 
 
 def measured_frequency(run) -> float:
@@ -278,7 +332,11 @@ def _fit(time, signal, frequencies):
     formed without BLAS (``einsum``): the columns are near-orthogonal over whole cycles, and
     a threaded BLAS on these small products is slower by orders of magnitude on a loaded
     machine."""
-    design = _basis(time, frequencies)
+    return _fit_design(_basis(time, frequencies), signal)
+
+
+def _fit_design(design: np.ndarray, signal: np.ndarray):
+    """:func:`_fit` on a given basis."""
     gram = np.einsum("ki,kj->ij", design, design, optimize=False)
     rhs = np.einsum("ki,k->i", design, signal, optimize=False)
     try:
@@ -286,6 +344,36 @@ def _fit(time, signal, frequencies):
     except np.linalg.LinAlgError:
         coefficients, *_ = np.linalg.lstsq(design, signal, rcond=None)
     return coefficients, design
+
+
+class _HarmonicBasis:
+    """The :func:`_basis` of the first ``count`` harmonics of ``frequency`` on ``time``,
+    computed once for the several fits of one record: :meth:`design` of ``m`` harmonics is
+    the same array as ``_basis(time, [k * frequency for k in 1..m])``."""
+
+    def __init__(self, time: np.ndarray, frequency: float, count: int):
+        self.time, self.frequency, self.count = time, frequency, count
+        self._full = _basis(time, [k * frequency for k in range(1, count + 1)])
+        self._designs: dict[int, np.ndarray] = {count: self._full}
+
+    def design(self, harmonics: int) -> np.ndarray:
+        if harmonics > self.count:
+            return _basis(self.time, [k * self.frequency for k in range(1, harmonics + 1)])
+        if harmonics not in self._designs:  # C-ordered like _basis' own (same sums in _fit)
+            self._designs[harmonics] = np.ascontiguousarray(self._full[:, : 3 + 2 * harmonics])
+        return self._designs[harmonics]
+
+    def fit(self, signal: np.ndarray, harmonics: int):
+        """:func:`_fit` of ``signal`` with the first ``harmonics`` harmonics."""
+        return _fit_design(self.design(harmonics), signal)
+
+
+def _harmonic_fit(time, signal, frequency, harmonics, basis: _HarmonicBasis | None):
+    """:func:`_fit` of the first ``harmonics`` harmonics of ``frequency``, on ``basis`` if it
+    is of these time stamps and frequency."""
+    if basis is not None and basis.time is time and basis.frequency == frequency:
+        return basis.fit(signal, harmonics)
+    return _fit(time, signal, [k * frequency for k in range(1, harmonics + 1)])
 
 
 def _near(frequency: float, line: float, n_harmonics: int) -> list[int]:
@@ -349,8 +437,13 @@ def line_candidates(time: np.ndarray, x: np.ndarray, frequency: float) -> list[f
     leave: in a record of a few cycles the harmonics' leakage
     would otherwise cover every bin.
     """
+    return _line_candidates(time, x, frequency)[0]
+
+
+def _line_candidates(time, x, frequency, basis: _HarmonicBasis | None = None):
+    """:func:`line_candidates` and the harmonic fit it subtracted (coefficients, basis)."""
     n_harmonics = min(_harmonic_count(time, frequency), 2 * PROTECTED_HARMONICS)
-    coefficients, design = _fit(time, x, [k * frequency for k in range(1, n_harmonics + 1)])
+    coefficients, design = _harmonic_fit(time, x, frequency, n_harmonics, basis)
     grid, xu = _uniform(time, x - _apply(design, coefficients))
     n = xu.size
     rate = (n - 1) / (grid[-1] - grid[0])
@@ -358,36 +451,51 @@ def line_candidates(time: np.ndarray, x: np.ndarray, frequency: float) -> list[f
     freqs = np.fft.rfftfreq(n, 1.0 / rate)
     bin_width = freqs[1]
     half = max(8, int(LINE_WINDOW / bin_width))
-    candidates = []
-    for i in range(2, spectrum.size - 2):
-        f = freqs[i]
-        if f < 1.5 * frequency or f > 0.48 * rate:
-            continue
-        if spectrum[i] < spectrum[i - 1] or spectrum[i] < spectrum[i + 1]:
-            continue
-        k = round(f / frequency)
-        if 1 <= k <= PROTECTED_HARMONICS and abs(f - k * frequency) <= 0.5 * bin_width:
-            continue
-        window = spectrum[max(0, i - half) : i + half + 1]
-        if spectrum[i] >= LINE_PROMINENCE * float(np.median(window)):
-            candidates.append((spectrum[i], f))
-    return [f for _, f in sorted(candidates, reverse=True)[:MAX_LINES]]
+    # Local maxima within the band, away from the protected harmonics ...
+    index = np.arange(2, max(spectrum.size - 2, 2))
+    f = freqs[index]
+    level = spectrum[index]
+    k = np.rint(f / frequency)  # round half to even, as round()
+    protected = (k >= 1) & (k <= PROTECTED_HARMONICS) & (np.abs(f - k * frequency)
+                                                           <= 0.5 * bin_width)  # fmt: skip
+    peak = ((f >= 1.5 * frequency) & (f <= 0.48 * rate) & (level >= spectrum[index - 1])
+            & (level >= spectrum[index + 1]) & ~protected)  # fmt: skip
+    index = index[peak]
+    # ... at least LINE_PROMINENCE times the median of the window about them (the window
+    # spectrum[max(0, i - half) : i + half + 1]; whole windows at once, cut ones one by one)
+    whole = (index >= half) & (index + half + 1 <= spectrum.size)
+    median = np.empty(index.size)
+    if np.any(whole):
+        windows = np.lib.stride_tricks.sliding_window_view(spectrum, 2 * half + 1)
+        median[whole] = np.median(windows[index[whole] - half], axis=1)
+    for j in np.flatnonzero(~whole):
+        i = int(index[j])
+        median[j] = float(np.median(spectrum[max(0, i - half) : i + half + 1]))
+    chosen = index[spectrum[index] >= LINE_PROMINENCE * median]
+    candidates = [(spectrum[i], freqs[i]) for i in chosen]
+    return [f for _, f in sorted(candidates, reverse=True)[:MAX_LINES]], (coefficients, design)
 
 
 def remove_lines(time: np.ndarray, x: np.ndarray, force: np.ndarray, frequency: float):
     """``x`` with the lines that have no counterpart in ``force`` subtracted, and the lines."""
+    return _remove_lines(time, x, force, frequency)[:2]
+
+
+def _remove_lines(time, x, force, frequency, basis: _HarmonicBasis | None = None):
+    """:func:`remove_lines`, and the harmonic fit of ``x`` that :func:`_line_candidates`
+    made."""
     # The candidates first: most records show none, and then the force's standard error
     # below (a fit of every force harmonic up to 0.48 x the rate: 963 columns for a 1 Hz
     # record at 1 kHz, 90 % of the conditioning's time) is not needed.
-    candidates = line_candidates(time, x, frequency)
+    candidates, trend_fit = _line_candidates(time, x, frequency, basis)
     if not candidates:
-        return np.array(x, dtype=float), []
+        return np.array(x, dtype=float), [], trend_fit
     n_harmonics = _harmonic_count(time, frequency)
-    c1x, _ = _fit(time, x, [frequency])
-    c1f, _ = _fit(time, force, [frequency])
+    c1x, _ = _harmonic_fit(time, x, frequency, 1, basis)
+    c1f, _ = _harmonic_fit(time, force, frequency, 1, basis)
     x1, f1 = math.hypot(*c1x[-2:]), math.hypot(*c1f[-2:])
     if x1 <= 0:
-        return x, []
+        return x, [], trend_fit
     damping = f1 / (2 * np.pi * frequency * x1)  # the test's equivalent damping [N s/m]
     resolution = 1.0 / max(np.ptp(time), 1e-12)
     n_force = max(1, int(0.48 * _rate(time) / frequency))
@@ -415,14 +523,17 @@ def remove_lines(time: np.ndarray, x: np.ndarray, force: np.ndarray, frequency: 
             lines.append(Line(f, amplitude, force_amplitude, expected, removed=True))
         else:
             lines.append(Line(f, amplitude, force_amplitude, expected, removed=False))
-    return x, lines
+    return x, lines, trend_fit
 
 
 def significant_harmonics(time: np.ndarray, x: np.ndarray, frequency: float) -> int:
     """The highest harmonic of ``frequency`` significant in ``x``, in an unbroken run."""
+    return _significant_harmonics(time, x, frequency)
+
+
+def _significant_harmonics(time, x, frequency, basis: _HarmonicBasis | None = None) -> int:
     n_harmonics = _harmonic_count(time, frequency)
-    frequencies = [k * frequency for k in range(1, n_harmonics + 1)]
-    coefficients, design = _fit(time, x, frequencies)
+    coefficients, design = _harmonic_fit(time, x, frequency, n_harmonics, basis)
     remainder = x - _apply(design, coefficients)
     dof = max(1, x.size - design.shape[1])
     standard_error = math.sqrt(float(np.sum(remainder**2)) / dof) * math.sqrt(2.0 / x.size)
@@ -444,6 +555,13 @@ def periodic_lowpass(time: np.ndarray, x: np.ndarray, frequency: float,
     """Zero-phase 4th-order Butterworth low-pass at ``cutoff`` [Hz] on a uniform grid, the
     record extended at both ends by its own whole cycles (its quadratic trend, fitted with
     the harmonics, removed first and restored after), returned on the record's own time stamps."""
+    return _periodic_lowpass(time, x, frequency, cutoff)
+
+
+def _periodic_lowpass(time, x, frequency, cutoff, basis: _HarmonicBasis | None = None,
+                      trend_fit=None) -> np.ndarray:  # fmt: skip
+    """:func:`periodic_lowpass`; ``trend_fit``: the fit of :func:`_line_candidates` of these
+    same samples (used on a uniform grid, where it is this fit)."""
     from scipy.signal import butter, sosfiltfilt
 
     grid, xu = _uniform(time, x)
@@ -452,7 +570,10 @@ def periodic_lowpass(time: np.ndarray, x: np.ndarray, frequency: float,
     # The trend (drift) fitted together with the harmonics: a quadratic fitted alone would
     # take part of the motion with it, and the rest would not repeat.
     n_harmonics = min(_harmonic_count(grid, frequency), 2 * PROTECTED_HARMONICS)
-    coefficients, design = _fit(grid, xu, [k * frequency for k in range(1, n_harmonics + 1)])
+    if trend_fit is not None and grid is time:
+        coefficients, design = trend_fit
+    else:
+        coefficients, design = _harmonic_fit(grid, xu, frequency, n_harmonics, basis)
     trend = _apply(design[:, :3], coefficients[:3])
     periodic = xu - trend
     span = math.floor(tau[-1] * frequency + 1e-9) / frequency  # whole cycles [s]
@@ -492,7 +613,7 @@ def _fixed_lowpass(time: np.ndarray, x: np.ndarray, cutoff: float) -> np.ndarray
     return sosfiltfilt(sos, x, padtype="odd", padlen=padlen) if x.size > 27 else x
 
 
-def _drive_note(run, time=None, x=None, frequency=None) -> str:
+def _drive_note(run, time=None, x=None, frequency=None, basis=None) -> str:
     """Which channel drives the model, and why (with the velocity column's lag if any)."""
     if run.velocity_derived:
         return "drive: the displacement (the record has no velocity column)"
@@ -503,8 +624,8 @@ def _drive_note(run, time=None, x=None, frequency=None) -> str:
     if time is None:
         return note
     omega = 2 * np.pi * frequency
-    cx, _ = _fit(time, x, [frequency])
-    cv, _ = _fit(time, np.asarray(run.velocity, dtype=float), [frequency])
+    cx, _ = _harmonic_fit(time, x, frequency, 1, basis)
+    cv, _ = _harmonic_fit(time, np.asarray(run.velocity, dtype=float), frequency, 1, basis)
     # Phasors of a·sin + b·cos: b − i·a; d/dt multiplies by iω.
     derived = 1j * omega * complex(cx[-1], -cx[-2])
     measured = complex(cv[-1], -cv[-2])

@@ -6,12 +6,25 @@ leaves can be compared with the motion the force responded to.
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from fdident.errors import ConfigError, TraceError
-from fdident.rig import Run
-from fdident.rig.conditioning import AUTO, check_setting, condition_run
+from fdident.rig import Run, conditioning
+from fdident.rig.conditioning import (
+    AUTO,
+    check_setting,
+    clear_cache,
+    condition_run,
+    line_candidates,
+    measured_frequency,
+    periodic_lowpass,
+    remove_lines,
+    significant_harmonics,
+)
 
 DAMPING = 2000.0  # [N s/m], a linear damper for the force the rod's motion makes
 
@@ -142,3 +155,163 @@ def test_a_record_shorter_than_a_cycle_or_without_motion_is_refused():
                 run.peak_velocity, run.amplitude, run.source, True)  # fmt: skip
     with pytest.raises(TraceError, match="no motion at the plan frequency"):
         condition_run(wrong)
+
+
+# Each record conditioned once, with the numbers of conditioning it fit by fit --------------
+#
+# condition_run builds one harmonic basis per record for all its least-squares fits, finds
+# line candidates for every bin at once, and remembers what it returned by the record's
+# content. Each must leave every number as it was: the references are the per-fit path (a
+# basis per fit, the public functions) and the bin-by-bin search.
+
+CASES = {
+    "clean": {},
+    "line removed": {"line": 19e-6, "quantisation": 1.5e-6},
+    "line removed, jittered stamps": {"line": 19e-6, "jitter": 0.02},
+    "line kept (real motion)": {"line": 19e-6, "line_is_motion": True, "line_frequency": 13.0},
+    "velocity column": {"velocity_lag": 0.004, "crank": 0.25},
+    "fast test, 1 kHz": {"frequency": 12.0, "rate": 1000.0, "cycles": 8, "line": 20e-6},
+    "slow test, short windows": {"frequency": 0.5, "rate": 100.0, "cycles": 4},
+}
+
+
+@pytest.fixture
+def fresh_cache():
+    clear_cache()
+    yield
+    clear_cache()
+
+
+def _bin_by_bin_candidates(time, x, frequency):
+    """The line search one spectral bin after another (each window's median on its own)."""
+    c = conditioning
+    n_harmonics = min(c._harmonic_count(time, frequency), 2 * c.PROTECTED_HARMONICS)
+    coefficients, design = c._fit(time, x, [k * frequency for k in range(1, n_harmonics + 1)])
+    grid, xu = c._uniform(time, x - c._apply(design, coefficients))
+    n = xu.size
+    rate = (n - 1) / (grid[-1] - grid[0])
+    spectrum = np.abs(np.fft.rfft(xu * np.hanning(n)))
+    freqs = np.fft.rfftfreq(n, 1.0 / rate)
+    bin_width = freqs[1]
+    half = max(8, int(c.LINE_WINDOW / bin_width))
+    found = []
+    for i in range(2, spectrum.size - 2):
+        f = freqs[i]
+        if f < 1.5 * frequency or f > 0.48 * rate:
+            continue
+        if spectrum[i] < spectrum[i - 1] or spectrum[i] < spectrum[i + 1]:
+            continue
+        k = round(f / frequency)
+        if 1 <= k <= c.PROTECTED_HARMONICS and abs(f - k * frequency) <= 0.5 * bin_width:
+            continue
+        window = spectrum[max(0, i - half) : i + half + 1]
+        if spectrum[i] >= c.LINE_PROMINENCE * float(np.median(window)):
+            found.append((spectrum[i], f))
+    return [f for _, f in sorted(found, reverse=True)[: c.MAX_LINES]]
+
+
+def _per_fit_conditioning(run):
+    """The auto conditioning from the public functions, each fit with its own basis."""
+    time, x = np.asarray(run.time, dtype=float), np.asarray(run.displacement, dtype=float)
+    frequency = measured_frequency(run)
+    x_lines, lines = remove_lines(time, x, np.asarray(run.force, dtype=float), frequency)
+    harmonics = significant_harmonics(time, x_lines, frequency)
+    rate = 1.0 / float(np.median(np.diff(time)))
+    kept = [line.frequency for line in lines if not line.removed]
+    c = conditioning
+    cutoff = min(max(c.CUTOFF_PER_HARMONIC * harmonics * frequency,
+                     c.MIN_CUTOFF_HARMONICS * frequency,
+                     c.CUTOFF_PER_HARMONIC * max(kept, default=0.0)),
+                 c.MAX_CUTOFF_RATE * rate)  # fmt: skip
+    x_out = periodic_lowpass(time, x_lines, frequency, cutoff)
+    return x_out, cutoff, lines, harmonics, c._drive_note(run, time, x_out, frequency)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_line_candidates_are_the_bin_by_bin_search(case, fresh_cache):
+    run, _ = record(**CASES[case])
+    time, x = np.asarray(run.time), np.asarray(run.displacement)
+    frequency = measured_frequency(run)
+    expected = _bin_by_bin_candidates(time, x, frequency)
+    assert line_candidates(time, x, frequency) == expected
+    if CASES[case].get("line"):
+        assert expected, "a record with a line shows a candidate"
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_every_window_median_is_the_bin_by_bin_one(seed, monkeypatch):
+    """With a low prominence and no limit on their number, hundreds of peaks of a noisy
+    spectrum are candidates, many at the threshold and near both ends: the same ones."""
+    monkeypatch.setattr(conditioning, "LINE_PROMINENCE", 1.2)
+    monkeypatch.setattr(conditioning, "MAX_LINES", 100_000)
+    run, _ = record(frequency=2.0, rate=200.0 + 50 * seed, cycles=5, seed=seed)
+    rng = np.random.default_rng(seed)
+    x = np.asarray(run.displacement) + rng.normal(0.0, 2e-6, run.time.size)
+    time = np.asarray(run.time)
+    expected = _bin_by_bin_candidates(time, x, 2.0)
+    assert len(expected) > 20
+    assert line_candidates(time, x, 2.0) == expected
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_one_basis_per_record_gives_the_per_fit_numbers_exactly(case, fresh_cache):
+    run, _ = record(**CASES[case])
+    x_out, cutoff, lines, harmonics, drive = _per_fit_conditioning(run)
+    conditioned = condition_run(run)
+    assert np.array_equal(conditioned.displacement, x_out)  # bit for bit
+    assert (conditioned.cutoff, conditioned.harmonics, conditioned.drive) == (
+        cutoff, harmonics, drive)  # fmt: skip
+    assert conditioned.lines == tuple(lines)
+    if CASES[case].get("quantisation"):
+        assert any(line.removed for line in lines)
+    if CASES[case].get("line_is_motion"):
+        assert lines and not any(line.removed for line in lines)
+
+
+def _counting(monkeypatch):
+    calls = []
+    condition = conditioning._condition
+
+    def counted(run, setting):
+        calls.append(run.name)
+        return condition(run, setting)
+
+    monkeypatch.setattr(conditioning, "_condition", counted)
+    return calls
+
+
+def test_a_record_is_conditioned_once_and_a_changed_one_anew(monkeypatch, fresh_cache):
+    calls = _counting(monkeypatch)
+    run, _ = record(line=19e-6)
+    first = condition_run(run)
+    copy = replace(run, time=np.array(run.time), force=np.array(run.force))  # same content
+    assert condition_run(copy) is first and condition_run(run, "auto") is first
+    assert calls == ["r"]
+    force = np.array(run.force)
+    force[100] += 1e-9  # one sample of one channel
+    changed = condition_run(replace(run, force=force))
+    assert changed is not first and calls == ["r", "r"]
+    assert condition_run(run, 15.0).cutoff == 15.0 and calls == ["r", "r", "r"]
+    renamed = condition_run(replace(run, name="s"))  # errors name the run: its own entry
+    assert renamed is not first and np.array_equal(renamed.displacement, first.displacement)
+
+
+def test_what_is_shared_cannot_be_changed(fresh_cache):
+    run, _ = record()
+    for setting in (AUTO, 0.0, 20.0):
+        conditioned = condition_run(run, setting)
+        with pytest.raises(ValueError, match="read-only"):
+            conditioned.displacement[0] = 1.0
+
+
+def test_the_cache_holds_at_most_its_samples(monkeypatch, fresh_cache):
+    monkeypatch.setattr(conditioning, "CACHE_SAMPLES", 2500)
+    calls = _counting(monkeypatch)
+    runs = [record(seed=seed)[0] for seed in range(3)]  # 901 samples each
+    for run in runs:
+        condition_run(run)
+    assert len(conditioning._CACHE) == 2
+    condition_run(runs[2])
+    condition_run(runs[0])  # the oldest was forgotten
+    assert len(calls) == 4
+    assert math.isclose(sum(c.displacement.size for c in conditioning._CACHE.values()), 1802)
