@@ -219,3 +219,23 @@ def test_simulate_band_brackets_every_peak_and_holds_the_truths(fitted, tmp_path
         tol = 1e-5 * np.abs(expected[:, k])
         assert np.all((low - tol <= expected[:, k]) & (expected[:, k] <= high + tol))
     assert (out / "falloff.png").is_file()
+
+
+def test_heatmap_band_conditions_each_record_once(fitted, tmp_path, monkeypatch):
+    """The band's parameter sets and the report's simulation run through one conditioning
+    of each record (handed over by the report's simulator, whatever the cache holds)."""
+    from fdident.rig import conditioning
+
+    _, _, path, data = fitted
+    monkeypatch.setattr(conditioning, "CACHE_SAMPLES", 0)  # the cache remembers one record
+    conditioning.clear_cache()
+    calls = []
+    condition = conditioning._condition
+    monkeypatch.setattr(conditioning, "_condition",
+                        lambda run, setting: calls.append(run.name) or condition(run, setting))  # fmt: skip
+    out = tmp_path / "heatmap"
+    assert main(["heatmap", str(data), "--params", str(path), "--out", str(out),
+                 "--band", "delta"]) == 0  # fmt: skip
+    names = sorted(pd.read_csv(out / "errors.csv")["run"])
+    assert len(names) == 4 and sorted(calls) == names
+    conditioning.clear_cache()

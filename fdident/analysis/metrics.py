@@ -151,7 +151,7 @@ def _scaled_gram(basis: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     return scaled, scale
 
 
-def _least_squares(basis: np.ndarray, values: np.ndarray) -> np.ndarray:
+def _least_squares(basis: np.ndarray, values: np.ndarray, gram=False) -> np.ndarray:
     """Least-squares coefficients of ``basis`` for ``values`` (a vector, or one per column).
 
     Samples of whole periods make the harmonic columns nearly orthogonal (condition
@@ -159,9 +159,10 @@ def _least_squares(basis: np.ndarray, values: np.ndarray) -> np.ndarray:
     unit-scaled columns lose no accuracy and cost a matrix product and a small solve,
     several times less than the SVD of :func:`numpy.linalg.lstsq` for hundreds of
     harmonics. They are used when the scaled Gram matrix is proven well conditioned
-    (:func:`_scaled_gram`: condition number ≤ 3); otherwise the SVD.
+    (:func:`_scaled_gram`: condition number ≤ 3); otherwise the SVD. ``gram``: the
+    :func:`_scaled_gram` of ``basis`` if already known.
     """
-    gram = _scaled_gram(basis)
+    gram = _scaled_gram(basis) if gram is False else gram
     if gram is None:
         coefficients, *_ = np.linalg.lstsq(basis, values, rcond=None)
         return coefficients
@@ -203,11 +204,15 @@ class PeriodicReading:
         self.basis = harmonic_basis(2 * np.pi * frequency * (t - t[0]), self.count)
         self.phase = np.linspace(0.0, 2 * np.pi, int(16 * np.ceil(per_period)), endpoint=False)
         self.phase_basis = harmonic_basis(self.phase, self.count)
+        self._gram = False  # the basis' scaled Gram matrix, formed on first use
 
     def coefficients(self, force: np.ndarray) -> np.ndarray:
         """Least-squares coefficients of :func:`harmonic_basis` for a force of the grid's
-        length, or for each column of a (samples, k) array (:func:`_least_squares`)."""
-        return _least_squares(self.basis, np.asarray(force, dtype=float)[self.rows])
+        length, or for each column of a (samples, k) array (:func:`_least_squares`; the
+        Gram matrix of the basis formed once for every force read)."""
+        if self._gram is False:
+            self._gram = _scaled_gram(self.basis)
+        return _least_squares(self.basis, np.asarray(force, dtype=float)[self.rows], self._gram)
 
     def peaks(self, force: np.ndarray, offset: float = 0.0) -> tuple[Any, Any]:
         """Peak rebound and compression force [N] of the phase-averaged curve, the offset

@@ -280,6 +280,26 @@ def _run_batch(args, requests, scheduler, say) -> int:
     return 0
 
 
+def write_float_csv(frame, path: Path, float_format: str = "%.8g") -> None:
+    """``frame.to_csv(path, index=False, float_format=float_format)``, the same bytes, and
+    several times faster for a table of finite floats under plain column names (each value
+    formatted by the same ``%`` operator pandas uses; anything else goes to pandas)."""
+    import os
+
+    import numpy as np
+
+    names = [str(column) for column in frame.columns]
+    plain = all(not any(c in name for c in ',"\r\n') and name.strip() == name for name in names)
+    values = frame.to_numpy()
+    if not (plain and names and values.dtype == np.float64 and np.isfinite(values).all()):
+        frame.to_csv(path, index=False, float_format=float_format)
+        return
+    row = ",".join([float_format] * len(names))
+    lines = [",".join(names), *(row % tuple(cells) for cells in values.tolist()), ""]
+    with open(path, "w", encoding="utf-8", newline="") as handle:
+        handle.write(os.linesep.join(lines))
+
+
 def _write_fit_folder(outcome, traces, folder, args) -> None:
     """One data set's outputs, as a single fit writes them: fit_report.md, fitted traces,
     the reading and multi-start tables if any, fitted.yaml and the heatmap report if it
@@ -296,7 +316,7 @@ def _write_fit_folder(outcome, traces, folder, args) -> None:
     fitted_dir = folder / "fitted_traces"
     fitted_dir.mkdir()
     for name, frame in result.fitted_traces.items():
-        frame.to_csv(fitted_dir / f"{name}.csv", index=False, float_format="%.8g")
+        write_float_csv(frame, fitted_dir / f"{name}.csv")
     if result.success or args.force:
         result.write_yaml(folder / "fitted.yaml", traces.data_hash(), force=args.force)
         if hasattr(result, "write_outputs"):  # per-group table and plot

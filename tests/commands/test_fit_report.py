@@ -1,0 +1,57 @@
+"""The report path of ``fdident fit``: its heatmap report drives the model with the inputs the
+fit conditioned (each record conditioned once in the whole command)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from fdident.cli import main
+from fdident.rig import conditioning, read_measurements
+
+ROOT = Path(__file__).resolve().parents[2]
+DATA = ROOT / "measurements" / "example-fd-damper"
+
+
+def test_the_fits_heatmap_report_conditions_no_record_again(tmp_path, monkeypatch):
+    conditioning.clear_cache()
+    calls = []
+    condition = conditioning._condition
+
+    def counted(run, setting):
+        calls.append(run.name)
+        return condition(run, setting)
+
+    monkeypatch.setattr(conditioning, "_condition", counted)
+    out = tmp_path / "fit"
+    assert main(["fit", str(DATA), "--params", str(ROOT / "configs" / "example_fit_start.yaml"),
+                 "--free", "A_PVO", "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    names = sorted(read_measurements(DATA).names)
+    assert sorted(calls) == names  # the fit's set-up, once per record; the report none
+    report = (out / "heatmap" / "report.md").read_text(encoding="utf-8")
+    section = report.split("## Input conditioning", 1)[1]
+    assert all(f"- {name}: auto: low-pass" in section for name in names)
+    conditioning.clear_cache()
+
+
+def test_the_fitted_traces_are_written_as_pandas_writes_them(tmp_path):
+    import numpy as np
+    import pandas as pd
+
+    from fdident.commands.fit import write_float_csv
+
+    rng = np.random.default_rng(4)
+    values = rng.normal(0.0, 1.0, (500, 4)) * np.array([1e-3, 1.0, 1e4, 1e-12])
+    values[0] = [0.0, -0.0, 1e20, -5e-300]
+    frames = {
+        "floats": pd.DataFrame(values, columns=["time [s]", "displacement [mm]",
+                                                "measured_force [N]", "fitted_force [N]"]),
+        "empty": pd.DataFrame(np.zeros((0, 2)), columns=["a", "b"]),
+        "with NaN": pd.DataFrame({"a": [1.0, np.nan], "b": [2.0, 3.0]}),  # pandas' own path
+        "integers": pd.DataFrame({"a": [1, 2], "b": [0.5, 1.5]}),
+        "quoted name": pd.DataFrame({"a,b": [1.0], 'say "x"': [2.0]}),
+    }  # fmt: skip
+    for name, frame in frames.items():
+        ours, theirs = tmp_path / f"{name}.ours.csv", tmp_path / f"{name}.pandas.csv"
+        write_float_csv(frame, ours)
+        frame.to_csv(theirs, index=False, float_format="%.8g")
+        assert ours.read_bytes() == theirs.read_bytes(), name
