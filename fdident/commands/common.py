@@ -69,12 +69,13 @@ def measured_run_simulator(simulator: Simulator, params,
     (for other parameter sets through the same input, e.g. a prediction band)."""
     from fdident.rig.conditioning import condition_run
 
-    applied = {}
+    applied, held = {}, {}  # run name -> what drove the model; -> (that run, its inputs)
     params_of = params if callable(params) else (lambda name: params)
 
     def conditioned(run):
-        if run.name not in applied:
-            applied[run.name] = condition_run(run, input_cutoff)
+        if run.name not in held or held[run.name][0] is not run:
+            held[run.name] = (run, condition_run(run, input_cutoff))
+        applied[run.name] = held[run.name][1]
         return applied[run.name]
 
     def simulate_run(run):
