@@ -153,6 +153,10 @@ PARTS = {
         ("fitted traces and adequacy (from_solution)", "identify/result.py:*(from_solution)"),
         ("Newton check and fitted forces (evaluate)", "identify/problem.py:*(evaluate)"),
         ("output folder", "commands/fit.py:*(_write_fit_folder)"),
+        (
+            "  fitted traces and tables (CSV)",
+            ("pandas/core/generic.py:*(to_csv)", "commands/fit.py:*(write_float_csv)"),
+        ),
         ("  heatmap report", "analysis/report.py:*(heatmap_report)"),
         (
             "    simulation of the runs (conditioning included)",
@@ -172,11 +176,12 @@ def profile_parts(path: str, command: str) -> dict[str, float]:
     stats = pstats.Stats(path).stats  # (file, line, name) -> (cc, nc, tt, ct, callers)
     total = max(value[3] for value in stats.values())
     parts = {"total (profiled)": total}
-    for label, pattern in PARTS[command]:
+    for label, patterns in PARTS[command]:
         seconds = 0.0
+        patterns = (patterns,) if isinstance(patterns, str) else patterns
         for (file, line, name), value in stats.items():
             key = f"{file}:{line}({name})"
-            if fnmatch.fnmatch(key, "*" + pattern.replace(":*(", ":*(")):
+            if any(fnmatch.fnmatch(key, "*" + pattern) for pattern in patterns):
                 seconds += value[3]
         parts[label] = seconds
     return parts
@@ -337,7 +342,8 @@ def main() -> None:
         f"{load[2]:.1f}, at the end {end_load[0]:.1f} / {end_load[1]:.1f} / {end_load[2]:.1f} "
         f"(1 / 5 / 15 min) on {os.cpu_count()} cores; best of {args.repeats} for help and "
         "heatmap (wall time), one fit each. CPU: user + system time of the process and its "
-        "threads; load: the 1-minute load average when the run ended.",
+        "threads; load: the 1-minute load average when the run ended. OPENBLAS_NUM_THREADS: "
+        f"{os.environ.get('OPENBLAS_NUM_THREADS', 'not set (OpenBLAS: one thread per core)')}.",
         "",
         header,
         "|---" * (len(labels) + 3) + "|",
