@@ -195,7 +195,7 @@ class PeriodicReading:
 
     def __init__(self, time: np.ndarray, frequency: float, harmonics: int = PEAK_HARMONICS):
         time = np.asarray(time, dtype=float)
-        self.time = time
+        self.time, self.frequency, self.harmonics = time, float(frequency), int(harmonics)
         self.rows = periodic_window(time, frequency)
         t = time[self.rows]
         per_period = 1.0 / (frequency * float(np.median(np.diff(time))))
@@ -205,6 +205,12 @@ class PeriodicReading:
         self.phase = np.linspace(0.0, 2 * np.pi, int(16 * np.ceil(per_period)), endpoint=False)
         self.phase_basis = harmonic_basis(self.phase, self.count)
         self._gram = False  # the basis' scaled Gram matrix, formed on first use
+
+    def reads(self, time: np.ndarray, frequency: float,
+              harmonics: int = PEAK_HARMONICS) -> bool:  # fmt: skip
+        """Whether this is the reading of ``time`` at ``frequency`` (and ``harmonics``)."""
+        return (float(frequency) == self.frequency and int(harmonics) == self.harmonics
+                and np.array_equal(np.asarray(time, dtype=float), self.time))  # fmt: skip
 
     def coefficients(self, force: np.ndarray) -> np.ndarray:
         """Least-squares coefficients of :func:`harmonic_basis` for a force of the grid's
@@ -292,6 +298,7 @@ def noise_floor(
     *,
     draws: int = 20,
     seed: int = 0,
+    reading: PeriodicReading | None = None,
 ) -> tuple[float, float]:
     """Mean Eq. 24 error [%] (rebound, compression) that noise alone gives, by simulation.
 
@@ -299,7 +306,9 @@ def noise_floor(
     record with every harmonic the sampling resolves) is compared, peak for peak,
     with itself plus white noise of ``sigma`` [N] (e.g.
     :func:`fdident.analysis.noise.estimate_noise`), each peak read by ``method``
-    as in :func:`series_peaks`; the mean over ``draws`` seeded draws.
+    as in :func:`series_peaks`; the mean over ``draws`` seeded draws. ``reading``: the
+    :class:`PeriodicReading` of ``time`` at ``frequency`` if already built (used when it is
+    that reading, e.g. the one :func:`compare_run` read the run with).
     """
     if method not in PEAK_METHODS:
         raise ValueError(f"peak method {method!r} is not one of {list(PEAK_METHODS)}")
@@ -314,9 +323,9 @@ def noise_floor(
     # One (draws, samples) array: the same numbers as one draw of `samples` after another.
     noisy = clean + rng.normal(0.0, sigma, (draws, time.size))
     if method == "robust":  # one basis and one solve for the clean force and every draw
-        rebound, compression = PeriodicReading(time, frequency).peaks(
-            np.column_stack([clean, noisy.T])
-        )
+        if reading is None or not reading.reads(time, frequency):
+            reading = PeriodicReading(time, frequency)
+        rebound, compression = reading.peaks(np.column_stack([clean, noisy.T]))
         truth = np.array([rebound[0], compression[0]])
         peaks = np.column_stack([rebound[1:], compression[1:]])
     else:
@@ -406,7 +415,12 @@ class RunComparison:
 
 
 def compare_run(
-    run: Any, simulated: Any, *, peaks: str = "robust", offset: float = 0.0
+    run: Any,
+    simulated: Any,
+    *,
+    peaks: str = "robust",
+    offset: float = 0.0,
+    reading: PeriodicReading | None = None,
 ) -> RunComparison:
     """Compare a measured run with its simulation: peaks (Eq. 24), RMS and energy.
 
@@ -425,6 +439,9 @@ def compare_run(
     offset
         Force offset of the measurement [N] (F_recorded = F + offset), removed
         from its peaks, RMS error and energy.
+    reading
+        The :class:`PeriodicReading` of the run's time grid at the frequency its
+        displacement shows, if already built (used when it is that reading).
 
     Raises
     ------
@@ -440,7 +457,8 @@ def compare_run(
     measured_cycle = replace(measured_cycle, force=measured_cycle.force - offset)
     simulated_cycle = last_cycle(simulated, frequency)
     if peaks == "robust" and np.array_equal(simulated.time, run.time):  # one reading for both
-        reading = PeriodicReading(run.time, frequency)
+        if reading is None or not reading.reads(run.time, frequency):
+            reading = PeriodicReading(run.time, frequency)
         measured, model = reading.peaks(run.force, offset), reading.peaks(simulated.force)
     else:
         measured = series_peaks(run, frequency, peaks, offset)

@@ -19,6 +19,7 @@ from fdident import __version__
 from fdident.analysis.metrics import (
     PEAK_METHODS,
     Cycle,
+    PeriodicReading,
     compare_run,
     comparison_frame,
     error_table,
@@ -161,10 +162,14 @@ def heatmap_report(
     if unknown:
         raise ConfigError(f"offsets name unknown runs {unknown}", location="offsets")
     simulations = {run.name: simulate_run(run) for run in traces}
-    comparisons = [
-        compare_run(run, simulations[run.name], peaks=peaks, offset=offsets.get(run.name, 0.0))
-        for run in traces
-    ]
+    comparisons, floor_rows = [], []
+    for run in traces:  # each run read once for its peaks and its noise floor
+        reading = PeriodicReading(run.time, run_frequency(run)) if peaks == "robust" else None
+        offset = offsets.get(run.name, 0.0)
+        comparisons.append(
+            compare_run(run, simulations[run.name], peaks=peaks, offset=offset, reading=reading)
+        )
+        floor_rows.append(_floor_row(run, peaks, reading))
     errors = comparison_frame(comparisons)
     note = band_note if bands is None else bands.description
     band_frame = None
@@ -172,7 +177,7 @@ def heatmap_report(
         band_frame = bands.peaks.drop(columns="run").add_prefix("simulated_")
         errors = pd.concat([errors, band_frame], axis=1)
         band_frame = bands.peaks.drop(columns="run")
-    floor = floor_frame(traces, peaks)
+    floor = _floor_table(floor_rows)
     rebound_table = error_table(errors, "delta_rebound [%]")
     compression_table = error_table(errors, "delta_compression [%]")
 
@@ -278,13 +283,20 @@ def floor_frame(traces: Traces, peaks: str = "robust") -> pd.DataFrame:
     The floor is the mean δ a perfect model would show, given that noise and
     the peak reading ``peaks`` (:func:`fdident.analysis.metrics.noise_floor`).
     """
-    rows = []
-    for run in traces:
-        frequency = run_frequency(run)
-        noise = estimate_noise(run, frequency)
-        rebound, compression = noise_floor(run.time, run.force, frequency, noise.sigma, peaks)
-        rows.append((run.name, run.frequency, run.peak_velocity, noise.sigma, noise.method,
-                     rebound, compression))  # fmt: skip
+    return _floor_table([_floor_row(run, peaks) for run in traces])
+
+
+def _floor_row(run: Run, peaks: str, reading: PeriodicReading | None = None) -> tuple:
+    """One row of :func:`floor_frame` (``reading``: the run's robust reading if built)."""
+    frequency = run_frequency(run)
+    noise = estimate_noise(run, frequency)
+    rebound, compression = noise_floor(run.time, run.force, frequency, noise.sigma, peaks,
+                                       reading=reading)  # fmt: skip
+    return (run.name, run.frequency, run.peak_velocity, noise.sigma, noise.method, rebound,
+            compression)  # fmt: skip
+
+
+def _floor_table(rows: list[tuple]) -> pd.DataFrame:
     columns = ["run", "frequency [Hz]", "peak_velocity [m/s]", "noise_sigma [N]",
                "noise_method", "floor_rebound [%]", "floor_compression [%]"]  # fmt: skip
     return pd.DataFrame(rows, columns=columns)

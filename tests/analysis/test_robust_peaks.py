@@ -206,3 +206,34 @@ def test_periodic_least_squares_falls_back_to_the_svd_when_not_proven_well_condi
     )
     svd, *_ = np.linalg.lstsq(collinear, values[:, 1], rcond=None)
     np.testing.assert_array_equal(_least_squares(collinear, values[:, 1]), svd)
+
+
+def test_a_run_read_once_for_its_peaks_and_its_noise_floor_gives_the_same_numbers():
+    """The report builds each run's robust reading once, for compare_run and noise_floor: the
+    numbers of each building its own, bit for bit; a reading of another frequency or time
+    grid is not used (the numbers stay those of the run's own)."""
+    from dataclasses import asdict
+
+    from fdident.analysis.metrics import PeriodicReading
+    from fdident.rig.signals import run_frequency
+
+    params = load_parameters(CONFIGS / "paper_fig9_fit.yaml")
+    plan = TestPlan.grid([3.0], [0.25])
+    traces, _ = synthesize(params, plan, noise=0.01, seed=5, force_offset=3.0, cycles=3)
+    run = traces[0]
+    force = np.asarray(run.force) * 1.01
+    simulated = SimpleNamespace(time=run.time, displacement=run.displacement,
+                                velocity=run.velocity, force=force)  # fmt: skip
+    frequency = run_frequency(run)
+    own = compare_run(run, simulated, offset=3.0)
+    own_floor = noise_floor(run.time, run.force, frequency, 2.0)
+    shared = PeriodicReading(run.time, frequency)
+    wrong = PeriodicReading(run.time, frequency * 1.001)
+    shorter = PeriodicReading(run.time[:-7], frequency)
+    for reading in (shared, wrong, shorter):
+        assert asdict(compare_run(run, simulated, offset=3.0, reading=reading)) == asdict(own)
+        assert noise_floor(run.time, run.force, frequency, 2.0, reading=reading) == own_floor
+    assert not wrong.reads(run.time, frequency) and not shorter.reads(run.time, frequency)
+    assert shared.reads(run.time, frequency)
+    # the wrong reading would have given other peaks: using it would show
+    assert wrong.peaks(run.force, 3.0) != (own.measured_rebound, own.measured_compression)
