@@ -4,6 +4,8 @@ the work of ``fdident fit`` outside its solve, on the 74 Tab. 3 runs at 1 kHz.
 Run: ``.venv/bin/python benchmarks/bench_commands.py`` (about 10 minutes on a quiet machine;
 ``--quick`` uses the 9-run example set for a dry run, ``--no-fit`` leaves the fit out).
 
+- order: interleaved, each repeat running every tree in turn (help, heatmap), then one fit
+  of each tree, then the profiled runs, tree after tree for each command.
 - trees: each commit of ``--before`` (default ``f156c85,fd98109``: before any of this work,
   and before the last round) exported with ``git archive`` into a temporary folder and put
   first on ``PYTHONPATH``; after: this working tree (or ``--after COMMIT``, exported the
@@ -125,11 +127,6 @@ def run(tree: Path, argv: list[str], profile_to: str = "", allow_fail=False) -> 
             "load": os.getloadavg()[0]}  # fmt: skip
 
 
-def best(tree: Path, argv: list[str], repeats: int, allow_fail=False) -> dict:
-    runs = [run(tree, argv, allow_fail=allow_fail) for _ in range(repeats)]
-    return min(runs, key=lambda r: r["wall"])
-
-
 #: Parts of each command in the cProfile summary: label -> function-name pattern (cumulative
 #: seconds of the outermost call; the parts overlap where one calls another: the imports
 #: count inside the part that triggers them).
@@ -139,7 +136,10 @@ PARTS = {
         ("heatmap report", "analysis/report.py:*(heatmap_report)"),
         ("  simulation of the runs", "commands/common.py:*(simulate_run)"),
         ("    conditioning of the inputs", "rig/conditioning.py:*(condition_run)"),
-        ("  noise floor", "analysis/report.py:*(floor_frame)"),
+        (
+            "  noise floor",
+            ("analysis/report.py:*(floor_frame)", "analysis/report.py:*(_floor_row)"),
+        ),
         ("  peaks and errors", "analysis/metrics.py:*(compare_run)"),
         ("  plots (4 figures)", "analysis/plots.py:*(plot_*)"),
         ("reading the data", "rig/canonical.py:*(read_measurements)"),
@@ -162,7 +162,10 @@ PARTS = {
             "    simulation of the runs (conditioning included)",
             "commands/common.py:*(simulate_run)",
         ),
-        ("    noise floor", "analysis/report.py:*(floor_frame)"),
+        (
+            "    noise floor",
+            ("analysis/report.py:*(floor_frame)", "analysis/report.py:*(_floor_row)"),
+        ),
         ("    plots (4 figures)", "analysis/plots.py:*(plot_*)"),
         ("reading the data", "rig/canonical.py:*(read_measurements)"),
     ],
@@ -273,22 +276,32 @@ def main() -> None:
                 "--free", FREE, "--config", str(tree / "configs" / "fit.yaml"), "--out",
                 str(out), "--quiet"]  # fmt: skip
 
-    results, profiles = {}, {}
-    for label, tree in trees.items():
-        out = work / "out" / label
-        r = {
-            "help": best(tree, ["--help"], args.repeats, allow_fail=True),
-            "heatmap --help": best(tree, ["heatmap", "--help"], args.repeats),
-            "heatmap": best(tree, heatmap(out / "heatmap"), args.repeats),
-        }
-        if not args.no_fit:
-            r["fit"] = run(tree, fit(out / "fit", tree))
-        results[label] = r
-        print(label, json.dumps(r), flush=True)
-        for command, argv in (("heatmap", heatmap(out / "heatmap_profiled")),
-                              ("fit", fit(out / "fit_profiled", tree))):  # fmt: skip
-            if args.no_profile or (command == "fit" and args.no_fit):
-                continue
+    # Interleaved: every repeat runs each tree in turn (the load of a shared machine drifts
+    # over minutes; the best of the repeats, and the one fit of each tree, then meet it alike).
+    results, profiles = {label: {} for label in trees}, {}
+    timed = [("help", ["--help"], True), ("heatmap --help", ["heatmap", "--help"], False)]
+    for _repeat in range(args.repeats):
+        for name, argv, allow_fail in timed:
+            for label, tree in trees.items():
+                r = run(tree, argv, allow_fail=allow_fail)
+                if name not in results[label] or r["wall"] < results[label][name]["wall"]:
+                    results[label][name] = r
+        for label, tree in trees.items():
+            r = run(tree, heatmap(work / "out" / label / "heatmap"))
+            if "heatmap" not in results[label] or r["wall"] < results[label]["heatmap"]["wall"]:
+                results[label]["heatmap"] = r
+    if not args.no_fit:
+        for label, tree in trees.items():
+            results[label]["fit"] = run(tree, fit(work / "out" / label / "fit", tree))
+    for label in trees:
+        print(label, json.dumps(results[label]), flush=True)
+    for command in ("heatmap", "fit"):
+        if args.no_profile or (command == "fit" and args.no_fit):
+            continue
+        for label, tree in trees.items():
+            out = work / "out" / label
+            argv = heatmap(out / "heatmap_profiled") if command == "heatmap" else fit(
+                out / "fit_profiled", tree)  # fmt: skip
             path = str(work / f"{label}_{command}.prof")
             run(tree, argv, profile_to=path)
             profiles[(label, command)] = profile_parts(path, command)
