@@ -6,6 +6,9 @@ Run: ``.venv/bin/python benchmarks/bench_commands.py`` (about 10 minutes on a qu
 
 - order: interleaved, each repeat running every tree in turn (help, heatmap), then one fit
   of each tree, then the profiled runs, tree after tree for each command.
+- environment: as the ``fdident`` command runs, each tree with its own thread setting
+  (``cli.main`` sets ``OPENBLAS_NUM_THREADS=1`` unless the caller set it; older trees leave
+  OpenBLAS one thread per core), so run this script without ``OPENBLAS_NUM_THREADS``.
 - trees: each commit of ``--before`` (default ``f156c85,fd98109``: before any of this work,
   and before the last round) exported with ``git archive`` into a temporary folder and put
   first on ``PYTHONPATH``; after: this working tree (or ``--after COMMIT``, exported the
@@ -62,7 +65,10 @@ FREE = "g_PVR,p_PVR_crack,A_PVO,A_CO,A_FDmax,p_max"
 #: the names that ``fdident.identify.solve.fit`` looks up when it runs), and optionally
 #: profiled; prints one JSON line with the solve's seconds.
 RUNNER = r"""
-import json, sys, time
+import json, os, sys, time
+import fdident.cli as cli
+if getattr(cli, "BLAS_THREADS", None):  # what cli.main sets before numpy loads (this runner
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", cli.BLAS_THREADS)  # imports numpy first)
 argv, profile_to = json.loads(sys.argv[1]), sys.argv[2]
 seconds = {"solve": 0.0, "weights": 0.0, "solve_cpu": 0.0, "weights_cpu": 0.0}
 if argv[0] == "fit":
@@ -355,8 +361,10 @@ def main() -> None:
         f"{load[2]:.1f}, at the end {end_load[0]:.1f} / {end_load[1]:.1f} / {end_load[2]:.1f} "
         f"(1 / 5 / 15 min) on {os.cpu_count()} cores; best of {args.repeats} for help and "
         "heatmap (wall time), one fit each. CPU: user + system time of the process and its "
-        "threads; load: the 1-minute load average when the run ended. OPENBLAS_NUM_THREADS: "
-        f"{os.environ.get('OPENBLAS_NUM_THREADS', 'not set (OpenBLAS: one thread per core)')}.",
+        "threads; load: the 1-minute load average when the run ended. OPENBLAS_NUM_THREADS "
+        "of this script: "
+        f"{os.environ.get('OPENBLAS_NUM_THREADS', 'not set')} (each tree as its command runs: "
+        "1 where cli.main sets it, else OpenBLAS's one thread per core).",
         "",
         header,
         "|---" * (len(labels) + 3) + "|",

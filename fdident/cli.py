@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -96,7 +97,16 @@ def build_parser(command: str | None = None, *, every: bool = False) -> argparse
     return parser
 
 
+#: OpenBLAS threads of a command's process unless ``OPENBLAS_NUM_THREADS`` is set: the
+#: commands' numpy work is many small products, on which a threaded OpenBLAS spins (the
+#: heatmap's noise floor took 0.6 s of CPU with one thread and 4.0 s with two, at a load of
+#: 1.5-1.9 on 2 cores; README "Performance"). The compiled simulation has threads of its own.
+BLAS_THREADS = "1"
+
+
 def main(argv: list[str] | None = None) -> int:
+    if "numpy" not in sys.modules:  # a fresh command process: before numpy loads OpenBLAS
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", BLAS_THREADS)
     argv = sys.argv[1:] if argv is None else list(argv)
     word = _command_word(argv)
     known = {name for name, _, _ in COMMANDS}

@@ -231,8 +231,12 @@ def test_heatmap_band_conditions_each_record_once(fitted, tmp_path, monkeypatch)
     conditioning.clear_cache()
     calls = []
     condition = conditioning._condition
-    monkeypatch.setattr(conditioning, "_condition",
-                        lambda run, setting: calls.append(run.name) or condition(run, setting))  # fmt: skip
+
+    def counted(run, setting):
+        calls.append(run.name)
+        return condition(run, setting)
+
+    monkeypatch.setattr(conditioning, "_condition", counted)
     out = tmp_path / "heatmap"
     assert main(["heatmap", str(data), "--params", str(path), "--out", str(out),
                  "--band", "delta"]) == 0  # fmt: skip

@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -93,3 +95,28 @@ def test_python_m_fdident_runs_a_command(tmp_path):
     assert done.returncode == 2
     assert done.stderr.startswith("fdident heatmap: error:")
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="counts threads in /proc")
+def test_a_command_runs_openblas_with_one_thread_unless_told_otherwise():
+    """In a fresh command process OpenBLAS starts no worker threads (OPENBLAS_NUM_THREADS=1
+    set before numpy loads); a value the user set is kept, and then its threads start."""
+    code = (
+        "import os, sys\nfrom fdident.cli import main\ntry:\n    main(['simulate', '--help'])\n"
+        "except SystemExit:\n    pass\nimport numpy\na = numpy.ones((600, 600))\n"
+        "for _ in range(3):\n    a @ a\nprint('BLAS', os.environ.get('OPENBLAS_NUM_THREADS'),"
+        " len(os.listdir('/proc/self/task')))"
+    )
+
+    def threads(**env):
+        base = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              timeout=120, env={**base, **env})  # fmt: skip
+        assert done.returncode == 0, done.stderr
+        setting, count = done.stdout.rsplit("BLAS", 1)[1].split()
+        return setting, int(count)
+
+    setting, default = threads()
+    chosen, two = threads(OPENBLAS_NUM_THREADS="2")
+    assert (setting, chosen) == ("1", "2")
+    assert two > default
