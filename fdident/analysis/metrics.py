@@ -151,7 +151,7 @@ def _scaled_gram(basis: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     return scaled, scale
 
 
-def _least_squares(basis: np.ndarray, values: np.ndarray) -> np.ndarray:
+def _least_squares(basis: np.ndarray, values: np.ndarray, gram=False) -> np.ndarray:
     """Least-squares coefficients of ``basis`` for ``values`` (a vector, or one per column).
 
     Samples of whole periods make the harmonic columns nearly orthogonal (condition
@@ -159,9 +159,10 @@ def _least_squares(basis: np.ndarray, values: np.ndarray) -> np.ndarray:
     unit-scaled columns lose no accuracy and cost a matrix product and a small solve,
     several times less than the SVD of :func:`numpy.linalg.lstsq` for hundreds of
     harmonics. They are used when the scaled Gram matrix is proven well conditioned
-    (:func:`_scaled_gram`: condition number ≤ 3); otherwise the SVD.
+    (:func:`_scaled_gram`: condition number ≤ 3); otherwise the SVD. ``gram``: the
+    :func:`_scaled_gram` of ``basis`` if already known.
     """
-    gram = _scaled_gram(basis)
+    gram = _scaled_gram(basis) if gram is False else gram
     if gram is None:
         coefficients, *_ = np.linalg.lstsq(basis, values, rcond=None)
         return coefficients
@@ -194,7 +195,7 @@ class PeriodicReading:
 
     def __init__(self, time: np.ndarray, frequency: float, harmonics: int = PEAK_HARMONICS):
         time = np.asarray(time, dtype=float)
-        self.time = time
+        self.time, self.frequency, self.harmonics = time, float(frequency), int(harmonics)
         self.rows = periodic_window(time, frequency)
         t = time[self.rows]
         per_period = 1.0 / (frequency * float(np.median(np.diff(time))))
@@ -203,11 +204,21 @@ class PeriodicReading:
         self.basis = harmonic_basis(2 * np.pi * frequency * (t - t[0]), self.count)
         self.phase = np.linspace(0.0, 2 * np.pi, int(16 * np.ceil(per_period)), endpoint=False)
         self.phase_basis = harmonic_basis(self.phase, self.count)
+        self._gram = False  # the basis' scaled Gram matrix, formed on first use
+
+    def reads(self, time: np.ndarray, frequency: float,
+              harmonics: int = PEAK_HARMONICS) -> bool:  # fmt: skip
+        """Whether this is the reading of ``time`` at ``frequency`` (and ``harmonics``)."""
+        return (float(frequency) == self.frequency and int(harmonics) == self.harmonics
+                and np.array_equal(np.asarray(time, dtype=float), self.time))  # fmt: skip
 
     def coefficients(self, force: np.ndarray) -> np.ndarray:
         """Least-squares coefficients of :func:`harmonic_basis` for a force of the grid's
-        length, or for each column of a (samples, k) array (:func:`_least_squares`)."""
-        return _least_squares(self.basis, np.asarray(force, dtype=float)[self.rows])
+        length, or for each column of a (samples, k) array (:func:`_least_squares`; the
+        Gram matrix of the basis formed once for every force read)."""
+        if self._gram is False:
+            self._gram = _scaled_gram(self.basis)
+        return _least_squares(self.basis, np.asarray(force, dtype=float)[self.rows], self._gram)
 
     def peaks(self, force: np.ndarray, offset: float = 0.0) -> tuple[Any, Any]:
         """Peak rebound and compression force [N] of the phase-averaged curve, the offset
@@ -287,6 +298,7 @@ def noise_floor(
     *,
     draws: int = 20,
     seed: int = 0,
+    reading: PeriodicReading | None = None,
 ) -> tuple[float, float]:
     """Mean Eq. 24 error [%] (rebound, compression) that noise alone gives, by simulation.
 
@@ -294,7 +306,9 @@ def noise_floor(
     record with every harmonic the sampling resolves) is compared, peak for peak,
     with itself plus white noise of ``sigma`` [N] (e.g.
     :func:`fdident.analysis.noise.estimate_noise`), each peak read by ``method``
-    as in :func:`series_peaks`; the mean over ``draws`` seeded draws.
+    as in :func:`series_peaks`; the mean over ``draws`` seeded draws. ``reading``: the
+    :class:`PeriodicReading` of ``time`` at ``frequency`` if already built (used when it is
+    that reading, e.g. the one :func:`compare_run` read the run with).
     """
     if method not in PEAK_METHODS:
         raise ValueError(f"peak method {method!r} is not one of {list(PEAK_METHODS)}")
@@ -309,9 +323,9 @@ def noise_floor(
     # One (draws, samples) array: the same numbers as one draw of `samples` after another.
     noisy = clean + rng.normal(0.0, sigma, (draws, time.size))
     if method == "robust":  # one basis and one solve for the clean force and every draw
-        rebound, compression = PeriodicReading(time, frequency).peaks(
-            np.column_stack([clean, noisy.T])
-        )
+        if reading is None or not reading.reads(time, frequency):
+            reading = PeriodicReading(time, frequency)
+        rebound, compression = reading.peaks(np.column_stack([clean, noisy.T]))
         truth = np.array([rebound[0], compression[0]])
         peaks = np.column_stack([rebound[1:], compression[1:]])
     else:
@@ -401,7 +415,12 @@ class RunComparison:
 
 
 def compare_run(
-    run: Any, simulated: Any, *, peaks: str = "robust", offset: float = 0.0
+    run: Any,
+    simulated: Any,
+    *,
+    peaks: str = "robust",
+    offset: float = 0.0,
+    reading: PeriodicReading | None = None,
 ) -> RunComparison:
     """Compare a measured run with its simulation: peaks (Eq. 24), RMS and energy.
 
@@ -420,6 +439,9 @@ def compare_run(
     offset
         Force offset of the measurement [N] (F_recorded = F + offset), removed
         from its peaks, RMS error and energy.
+    reading
+        The :class:`PeriodicReading` of the run's time grid at the frequency its
+        displacement shows, if already built (used when it is that reading).
 
     Raises
     ------
@@ -435,7 +457,8 @@ def compare_run(
     measured_cycle = replace(measured_cycle, force=measured_cycle.force - offset)
     simulated_cycle = last_cycle(simulated, frequency)
     if peaks == "robust" and np.array_equal(simulated.time, run.time):  # one reading for both
-        reading = PeriodicReading(run.time, frequency)
+        if reading is None or not reading.reads(run.time, frequency):
+            reading = PeriodicReading(run.time, frequency)
         measured, model = reading.peaks(run.force, offset), reading.peaks(simulated.force)
     else:
         measured = series_peaks(run, frequency, peaks, offset)
