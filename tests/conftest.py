@@ -16,3 +16,20 @@ CONFIGS = ROOT / "configs"
 def tab1() -> ParameterSet:
     """Tab. 1 as shipped in configs/paper_tab1.yaml."""
     return load_parameters(CONFIGS / "paper_tab1.yaml")
+
+
+@pytest.fixture
+def conditioning_calls(monkeypatch) -> list[str]:
+    """The names of the records the input conditioning works on, in order, while the test
+    runs (each call of ``fdident.rig.conditioning._condition``)."""
+    from fdident.rig import conditioning
+
+    calls: list[str] = []
+    condition = conditioning._condition
+
+    def counted(run, setting):
+        calls.append(run.name)
+        return condition(run, setting)
+
+    monkeypatch.setattr(conditioning, "_condition", counted)
+    return calls

@@ -221,7 +221,9 @@ def test_simulate_band_brackets_every_peak_and_holds_the_truths(fitted, tmp_path
     assert (out / "falloff.png").is_file()
 
 
-def test_heatmap_band_conditions_each_record_once(fitted, tmp_path, monkeypatch):
+def test_heatmap_band_conditions_each_record_once(
+    fitted, tmp_path, monkeypatch, conditioning_calls
+):
     """The band's parameter sets and the report's simulation run through one conditioning
     of each record (handed over by the report's simulator, whatever the cache holds)."""
     from fdident.rig import conditioning
@@ -229,14 +231,7 @@ def test_heatmap_band_conditions_each_record_once(fitted, tmp_path, monkeypatch)
     _, _, path, data = fitted
     monkeypatch.setattr(conditioning, "CACHE_SAMPLES", 0)  # the cache remembers one record
     conditioning.clear_cache()
-    calls = []
-    condition = conditioning._condition
-
-    def counted(run, setting):
-        calls.append(run.name)
-        return condition(run, setting)
-
-    monkeypatch.setattr(conditioning, "_condition", counted)
+    calls = conditioning_calls
     out = tmp_path / "heatmap"
     assert main(["heatmap", str(data), "--params", str(path), "--out", str(out),
                  "--band", "delta"]) == 0  # fmt: skip

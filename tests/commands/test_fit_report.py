@@ -12,16 +12,9 @@ ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT / "measurements" / "example-fd-damper"
 
 
-def test_the_fits_heatmap_report_conditions_no_record_again(tmp_path, monkeypatch):
+def test_the_fits_heatmap_report_conditions_no_record_again(tmp_path, conditioning_calls):
     conditioning.clear_cache()
-    calls = []
-    condition = conditioning._condition
-
-    def counted(run, setting):
-        calls.append(run.name)
-        return condition(run, setting)
-
-    monkeypatch.setattr(conditioning, "_condition", counted)
+    calls = conditioning_calls
     out = tmp_path / "fit"
     assert main(["fit", str(DATA), "--params", str(ROOT / "configs" / "example_fit_start.yaml"),
                  "--free", "A_PVO", "--out", str(out), "--quiet"]) == 0  # fmt: skip

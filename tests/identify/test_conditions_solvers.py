@@ -24,30 +24,13 @@ from fdident.identify import FitSettings, fit
 from fdident.identify.conditions import ParameterMapping, parameter_of
 from fdident.identify.problem import ShootingProblem
 from fdident.parameters import SPECS, save_parameters
-from fdident.plan import TestPlan
 from fdident.rig import write_measurements
-from fdident.rig.conditions import CONDITIONS_FILE, read_conditions
-from fdident.synth_groups import conditions_text, synthesize_programme
+from fdident.rig.conditions import CONDITIONS_FILE
 from fdident.units import to_si
 
-PSI = 6894.757293168361
-GROUPS = {"click_1": {"A_BVO": 0.35e-6}, "click_2": {"A_BVO": 0.7e-6}}
-CHARGES = [{"p_g0": 50 * PSI}, {"p_g0": 150 * PSI}]
 GROUP_START = {"click_1": {"A_BVO": 0.7 * 0.35e-6}, "click_2": {"A_BVO": 1.3 * 0.7e-6}}
 SAME_SE = 0.05
 SAME_COST = 1e-6
-
-
-@pytest.fixture(scope="module")
-def programme(fd_truth, tmp_path_factory):
-    plan = TestPlan.grid([6.0, 12.0], [0.3], name="small")
-    traces, rows = synthesize_programme(fd_truth, plan, GROUPS, CHARGES, noise=0.01, seed=5,
-                                        cycles=2)  # fmt: skip
-    folder = tmp_path_factory.mktemp("groups") / "data"
-    write_measurements(traces, folder, "# Synthetic (fdident synth_groups)\n", {"synthetic": True})
-    (folder / CONDITIONS_FILE).write_text(conditions_text(rows, {"p_g0": "psi"}),
-                                          encoding="utf-8")  # fmt: skip
-    return folder, traces, read_conditions(folder / CONDITIONS_FILE, traces.names)
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,6 @@
 """Profiles of a fit over settings: the shared values once, and each group's value.
 
-The small programme of tests/identify/test_conditions.py (2 clicker settings, each its own
+The small programme of tests/identify/conftest.py (2 clicker settings, each its own
 bleed area, 2 runs each at two gas charges), fitted with g_PVR shared and A_BVO per group from
 30 % off. Every profile point fixes one value and re-fits the others, shared and every
 group's, with each run's own conditions.
@@ -16,30 +16,10 @@ from fdident.errors import FitError
 from fdident.identify import FitSettings, fit
 from fdident.identify.profile import check_profiled, profile_likelihood, write_profiles
 from fdident.parameters import save_parameters
-from fdident.plan import TestPlan
-from fdident.rig import write_measurements
-from fdident.rig.conditions import CONDITIONS_FILE, read_conditions
-from fdident.synth_groups import conditions_text, synthesize_programme
 
-PSI = 6894.757293168361
-GROUPS = {"click_1": {"A_BVO": 0.35e-6}, "click_2": {"A_BVO": 0.7e-6}}
-CHARGES = [{"p_g0": 50 * PSI}, {"p_g0": 150 * PSI}]
 #: The profile interval's half-widths within this of the Wald ones (relative): the case is
 #: near-linear (measured 0.97-1.02).
 WALD_TOLERANCE = 0.1
-
-
-@pytest.fixture(scope="module")
-def programme(fd_truth, tmp_path_factory):
-    plan = TestPlan.grid([6.0, 12.0], [0.3], name="small")
-    traces, rows = synthesize_programme(fd_truth, plan, GROUPS, CHARGES, noise=0.01, seed=5,
-                                        cycles=2)  # fmt: skip
-    folder = tmp_path_factory.mktemp("groups") / "data"
-    write_measurements(traces, folder, "# Synthetic (fdident synth_groups)\n", {"synthetic": True})
-    (folder / CONDITIONS_FILE).write_text(conditions_text(rows, {"p_g0": "psi"}),
-                                          encoding="utf-8")  # fmt: skip
-    conditions = read_conditions(folder / CONDITIONS_FILE, traces.names)
-    return folder, traces, conditions
 
 
 @pytest.fixture(scope="module")
@@ -53,12 +33,14 @@ def fitted(programme, fd_truth):
     return result
 
 
-def test_each_groups_value_is_profiled_with_all_else_refitted(programme, fitted, fd_truth,
-                                                              tmp_path):  # fmt: skip
+def test_each_groups_value_is_profiled_with_all_else_refitted(
+    programme, programme_groups, fitted, fd_truth, tmp_path
+):
     traces = programme[1]
     profiles = profile_likelihood(traces, fitted, ["g_PVR", "A_BVO"])  # A_BVO: every group's
     assert [p.name for p in profiles] == ["g_PVR", "A_BVO@click_1", "A_BVO@click_2"]
-    truth = {"g_PVR": fd_truth["g_PVR"], **{f"A_BVO@{g}": v["A_BVO"] for g, v in GROUPS.items()}}
+    areas = {f"A_BVO@{g}": v["A_BVO"] for g, v in programme_groups.items()}
+    truth = {"g_PVR": fd_truth["g_PVR"], **areas}
     for profile in profiles:
         low, high = profile.interval()
         assert profile.verdict == "identifiable", profile.name

@@ -268,20 +268,8 @@ def test_one_basis_per_record_gives_the_per_fit_numbers_exactly(case, fresh_cach
         assert lines and not any(line.removed for line in lines)
 
 
-def _counting(monkeypatch):
-    calls = []
-    condition = conditioning._condition
-
-    def counted(run, setting):
-        calls.append(run.name)
-        return condition(run, setting)
-
-    monkeypatch.setattr(conditioning, "_condition", counted)
-    return calls
-
-
-def test_a_record_is_conditioned_once_and_a_changed_one_anew(monkeypatch, fresh_cache):
-    calls = _counting(monkeypatch)
+def test_a_record_is_conditioned_once_and_a_changed_one_anew(conditioning_calls, fresh_cache):
+    calls = conditioning_calls
     run, _ = record(line=19e-6)
     first = condition_run(run)
     copy = replace(run, time=np.array(run.time), force=np.array(run.force))  # same content
@@ -304,9 +292,9 @@ def test_what_is_shared_cannot_be_changed(fresh_cache):
             conditioned.displacement[0] = 1.0
 
 
-def test_the_cache_holds_at_most_its_samples(monkeypatch, fresh_cache):
+def test_the_cache_holds_at_most_its_samples(monkeypatch, conditioning_calls, fresh_cache):
     monkeypatch.setattr(conditioning, "CACHE_SAMPLES", 2500)
-    calls = _counting(monkeypatch)
+    calls = conditioning_calls
     runs = [record(seed=seed)[0] for seed in range(3)]  # 901 samples each
     for run in runs:
         condition_run(run)
