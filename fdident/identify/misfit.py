@@ -15,7 +15,10 @@ the worst case with every bin's sign aligned with G. The residual shows δ less 
 the parameters absorbed (J_P·Δθ leaves no residual), so the bound is taken ABSORBED = 1.5
 times (measured: a factor 1 holds 83 of 120 on the model-form family, 1.5 holds 116). The
 interval is Wald's ± that (added to the t·standard error: the statistical and the
-systematic error in the worst case together).
+systematic error in the worst case together). ``floor-bias``, the interval in ``ci95`` of a
+fit that is not adequate, adds the bound without the factor to the run jackknife floored at
+Wald, whose run-to-run disagreement carries what the envelope cannot see
+(:mod:`fdident.identify.uncertainty`).
 
 Everything here works on :class:`FitArrays`, the arrays a fit's intervals need (the
 benchmark saves them and evaluates the methods again without refitting).
