@@ -103,7 +103,7 @@ def test_per_group_errors_lie_between_known_shared_values_and_separate_fits(swee
     The 1.5x reduction against separate fits asked for is NOT met here. It cannot be in the
     FD variant: with every other parameter free the area's standard error is 1.19x that
     with all known (docs/model.md), so pooling can win at most that. Measured (seed 21,
-    about 7 min for both variants under load): separate / joint 1.06, 1.13, 1.28, 1.54 for
+    about 1 min for both variants at load 2): separate / joint 1.06, 1.13, 1.28, 1.54 for
     click_1..4 (conventional) and 1.04, 1.05, 1.05, 1.07 (FD); floor / joint 0.99, 0.95,
     0.89, 0.83 and 1.003, 0.98, 0.97, 0.98 (the 2 % margin is the scatter of s² between
     fits of different data). No other 12-run plan tried does better than 1.50 for the
