@@ -447,8 +447,9 @@ def _trust_region(problem: ShootingProblem, settings: FitSettings, progress, say
             moved = float(np.max(np.abs(w0[pinned] - pinned_at)))
             if moved < REPIN_TOLERANCE and previous - cost <= RESTART_TOLERANCE * cost:
                 break  # w0 is the fit's point: simulated at the final θ
+            costs = f"{cost:.8g}" if math.isinf(previous) else f"{previous:.8g} -> {cost:.8g}"
             say(f"restarting from the fit: first nodes re-pinned (moved {moved:.2g}), cost "
-                f"{previous:.8g} -> {cost:.8g}")  # fmt: skip
+                f"{costs}")  # fmt: skip
         pinned_at = w0[pinned]
         shooting = _SingleShooting(problem, problem.pinned_starts(w0), counter, theta, free)
         tol = settings.step_tolerance
