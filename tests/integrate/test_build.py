@@ -141,10 +141,18 @@ def sources():
 
 
 def build_all(compiler: Toolchain, sources, cache: Path) -> list[Path]:
+    """Every library built (two compilers at a time: each a process of its own)."""
+    from concurrent.futures import ThreadPoolExecutor
+
     os.environ["FDIDENT_CACHE"] = str(cache)
-    return [shared_library(f"strict_{name}", files, headers, compiler=compiler,
-                           extra_flags=compiler.strict_flags())
-            for name, files, headers in sources]  # fmt: skip
+
+    def one(source):
+        name, files, headers = source
+        return shared_library(f"strict_{name}", files, headers, compiler=compiler,
+                              extra_flags=compiler.strict_flags())  # fmt: skip
+
+    with ThreadPoolExecutor(2) as pool:
+        return list(pool.map(one, sources))
 
 
 @pytest.mark.slow
