@@ -15,13 +15,17 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/python -m fdident.demo --out out
 
+# The test modules are spread over the cores (pytest-xdist); a module's tests and its
+# module-scoped fixtures (the shared blind fit, the FMU builds) stay on one worker.
+PYTEST_CORES ?= auto
+
 test: $(STAMP)
 	$(BIN)/ruff check fdident tests benchmarks
 	$(BIN)/ruff format --check fdident tests benchmarks
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(PYTEST_CORES) --dist loadscope
 
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -m "not slow"
+	$(BIN)/python -m pytest -n $(PYTEST_CORES) --dist loadscope -m "not slow"
 
 lint: $(STAMP)
 	$(BIN)/ruff check fdident tests benchmarks
