@@ -206,10 +206,13 @@ def physical_intervals(cov, saved: dict) -> dict[str, tuple[float, float]]:
     for i, k in enumerate(saved["free"]):
         se = float(cov.std_error_theta[i]) if np.isfinite(cov.covariance_theta[i, i]) else math.nan
         value = float(saved["values"][i])
+        shift = 0.0 if cov.shift is None else float(cov.shift[i])
         if saved["logs"][i]:
+            value *= math.exp(shift) if math.isfinite(shift) else 1.0
             spread = math.exp(min(t * se, 700.0)) if math.isfinite(se) else math.inf
             out[str(k)] = (value / spread, value * spread)
         else:
+            value += float(saved["slope"][i]) * shift if math.isfinite(shift) else 0.0
             half = t * float(saved["slope"][i]) * se
             out[str(k)] = (value - half, value + half)
     return out

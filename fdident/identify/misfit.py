@@ -37,6 +37,10 @@ BINS_PER_CYCLE = 32  # phase bins of the systematic envelope
 SIGNIFICANCE = 0.0  # a bin's debiased mean square counts above this many standard errors
 ABSORBED = 1.5  # factor on the bound: the residual shows δ less the part θ absorbed
 MIN_CYCLES = 1.5  # recorded cycles below which nothing repeats to tell δ from noise
+# floor-quadrature's factor on the bound, chosen on seeds 2026 and 3026 of the model-form
+# family among 1.0-1.5 (1.2: 163/168 at 16.7x today's Wald) and held out on 4026 and 5026
+# (118/120 at 17.6x against floor-bias's 120/120 at 22.1x):
+QUADRATURE = 1.2
 
 
 @dataclass
@@ -51,8 +55,11 @@ class FitArrays:
     residual: np.ndarray
     runs: np.ndarray
     phase: np.ndarray
+    weights: np.ndarray | None = None  # each run's weight (None: not known)
 
     def save(self, path: str | Path, **extra) -> None:
+        if self.weights is not None:
+            extra["weights"] = self.weights
         np.savez_compressed(path, jac=self.jac, residual=self.residual, runs=self.runs,
                             phase=self.phase, **extra)  # fmt: skip
 
@@ -60,7 +67,8 @@ class FitArrays:
     def load(cls, path: str | Path) -> tuple[FitArrays, dict]:
         with np.load(path, allow_pickle=False) as data:
             items = {k: data[k] for k in data.files}
-        arrays = cls(*(items.pop(k) for k in ("jac", "residual", "runs", "phase")))
+        arrays = cls(*(items.pop(k) for k in ("jac", "residual", "runs", "phase")),
+                     weights=items.pop("weights", None))  # fmt: skip
         return arrays, items
 
     def cycle_blocks(self) -> np.ndarray:
@@ -174,3 +182,42 @@ def widened(cov: np.ndarray, extra_half: np.ndarray, t: float,
     zero = se == 0
     out[zero, zero] = (new[zero] / t) ** 2
     return out
+
+
+def quadrature_interval(floor: np.ndarray, bound: np.ndarray, t: float,
+                        factor: float = QUADRATURE) -> np.ndarray:  # fmt: skip
+    """``floor-quadrature``: the covariance whose t·standard errors are
+    √((t·se)² + (factor·bound)²), se those of ``floor`` (the run jackknife floored at Wald)
+    and ``bound`` the bias bound (:func:`bias_bound`), with the correlations of ``floor``."""
+    return widened(floor, factor * bound, t, "quadrature")
+
+
+@dataclass
+class EqualWeight:
+    """The equal-weight least squares one Gauss-Newton step from the weighted fit's
+    optimum: the step ``shift`` (scaled θ), its arrays (every run weighted alike, the
+    residual linearised at the stepped estimate), (J_PᵀJ_P)⁺ and s² with the fit's degrees
+    of freedom."""
+
+    shift: np.ndarray
+    arrays: FitArrays
+    inverse: np.ndarray
+    s2: float
+
+
+def equal_weight(arrays: FitArrays, dof: int) -> EqualWeight | None:
+    """:class:`EqualWeight` from a weighted fit's arrays (None when the run weights are not
+    known). The weights are constant within a run, so the runs' means removed stay removed:
+    J_u = J_P / w_run, r_u = r / w_run, Δ = −(J_uᵀJ_u)⁺J_uᵀr_u, r_u + J_u·Δ."""
+    if arrays.weights is None:
+        return None
+    w = np.asarray(arrays.weights, dtype=float)[arrays.runs]
+    jac, residual = arrays.jac / w[:, None], arrays.residual / w
+    norms = np.linalg.norm(jac, axis=0)
+    scale = np.where(norms > 0, norms, 1.0)  # columns equilibrated, as the fit's covariance
+    inverse = np.linalg.pinv(jac / scale, rcond=1e-12) @ np.linalg.pinv(jac / scale, rcond=1e-12).T
+    inverse /= np.outer(scale, scale)
+    shift = -inverse @ (jac.T @ residual)
+    residual = residual + jac @ shift
+    stepped = FitArrays(jac, residual, arrays.runs, arrays.phase, np.ones_like(arrays.weights))
+    return EqualWeight(shift, stepped, inverse, float(residual @ residual) / max(dof, 1))

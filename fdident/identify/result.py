@@ -426,17 +426,21 @@ def conditioning_lines(conditioning) -> list[str]:
 
 def _intervals(problem, values, slope, cov: Covariance):
     """Standard errors [SI] and 95 % intervals of the free parameters from one covariance:
-    symmetric in the scaled θ (a log-scaled parameter's interval is a factor either way)."""
+    symmetric in the scaled θ (a log-scaled parameter's interval is a factor either way)
+    about the estimate, or about the estimate + ``cov.shift`` (θ) when the method has one."""
     t = t_quantile(cov.dof)
     std, ci = {}, {}
     for i, name in enumerate(problem.free):
         se = float(cov.std_error_theta[i]) if np.isfinite(cov.covariance_theta[i, i]) else math.nan
         std[name] = float(slope[i] * se)
+        shift = 0.0 if cov.shift is None else float(cov.shift[i])
         if problem.scaling.kinds[i] == "log":
+            centre = values[i] * math.exp(shift) if math.isfinite(shift) else values[i]
             spread = math.exp(min(t * se, 700.0)) if math.isfinite(se) else math.inf
-            ci[name] = (values[i] / spread, values[i] * spread)  # unresolved: (0, inf)
+            ci[name] = (centre / spread, centre * spread)  # unresolved: (0, inf)
         else:
-            ci[name] = (values[i] - t * std[name], values[i] + t * std[name])
+            centre = values[i] + slope[i] * shift if math.isfinite(shift) else values[i]
+            ci[name] = (centre - t * std[name], centre + t * std[name])
     return std, ci
 
 

@@ -26,7 +26,9 @@ from fdident.identify.misfit import (
     ABSORBED,
     FitArrays,
     bias_bound,
+    equal_weight,
     local_energy,
+    quadrature_interval,
     systematic_envelope,
     widened,
 )
@@ -65,6 +67,13 @@ METHODS = {
     "floor-bias": "the jackknife floor's interval ± the bias bound without the factor c "
     "(Σ_b |Σ_{t∈b} G_it|·e_b): the runs' disagreement and the worst shift by a discrepancy "
     "within the measured envelope together",
+    "floor-quadrature": "the jackknife floor's t·standard error and 1.2 times the bias bound "
+    "combined in quadrature: √((t·se)² + (1.2·Σ_b |Σ_{t∈b} G_it|·e_b)²), the statistical and "
+    "the systematic error taken as independent",
+    "equal-weight-bias": "the bias-bound interval of the equal-weight least squares (every "
+    "run weighted alike), centred on its estimate θ̂ + Δ, Δ one Gauss-Newton step from the "
+    "weighted fit: θ̂ + Δ ± (t·se + 1.5·Σ_b |Σ_{t∈b} G_it|·e_b), se, G and e_b those of the "
+    "equal-weight residual (not centred on the fitted value)",
     "local-set-membership": "set membership with a tolerance per parameter: the "
     "cycle-repeating residual's energy weighted by where that parameter's row of G lies "
     "(never narrower than Wald)",
@@ -93,6 +102,7 @@ class Covariance:
     method: str
     covariance_theta: np.ndarray
     dof: int
+    shift: np.ndarray | None = None  # the interval's centre − the estimate (θ); None: centred
 
     @property
     def std_error_theta(self) -> np.ndarray:
@@ -177,7 +187,7 @@ def fit_arrays(problem, projected: np.ndarray, residual: np.ndarray) -> FitArray
         phase.append((time[lay.residual_samples] - float(time[0])) * run.frequency)
     runs = np.asarray(problem._residual_runs, dtype=int)
     return FitArrays(np.asarray(projected), np.asarray(residual, dtype=float), runs,
-                     np.concatenate(phase))  # fmt: skip
+                     np.concatenate(phase), np.asarray(problem.run_weights))  # fmt: skip
 
 
 def covariance_methods(
@@ -229,6 +239,15 @@ def covariance_methods(
         floor = np.nan_to_num(out["jackknife-floor"].covariance_theta)
         groups = out["jackknife-floor"].dof
         keep("floor-bias", widened(floor, bound, t_quantile(groups)), groups)
+        keep("floor-quadrature", quadrature_interval(floor, bound, t_quantile(groups)), groups)
+    # The bias-bound interval of the equal-weight estimate, centred on it (misfit.equal_weight).
+    equal = equal_weight(arrays, dof)
+    if equal is not None:
+        envelope = systematic_envelope(equal.arrays)
+        bound = bias_bound(equal.arrays, equal.inverse, envelope)
+        cov = np.nan_to_num(equal.s2 * equal.inverse)
+        keep("equal-weight-bias", widened(cov, ABSORBED * bound, t), dof)
+        out["equal-weight-bias"].shift = np.where(undetermined, np.nan, equal.shift)
     # Local set membership: each parameter's tolerance the envelope's energy seen through
     # its row of G (never narrower than Wald).
     local = local_energy(arrays, inverse, envelope)

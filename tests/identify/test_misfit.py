@@ -6,9 +6,11 @@ from __future__ import annotations
 import numpy as np
 
 from fdident.identify.misfit import (
+    QUADRATURE,
     Envelope,
     FitArrays,
     bias_bound,
+    equal_weight,
     gain,
     systematic_envelope,
     widened,
@@ -139,3 +141,106 @@ def test_runs_of_one_cycle_show_no_systematic_residual_and_the_bound_is_zero():
     assert not np.any(bias_bound(arrays, inverse, envelope))
     methods, _ = covariance_methods(arrays, 1.0, 298, inverse, np.zeros(2, dtype=bool))
     assert np.allclose(methods["bias-bound"].covariance_theta, methods["wald"].covariance_theta)
+
+
+def weighted_valve_case(rng, amplitude=3.0):
+    """The valve case with the runs' noise 10× apart (σ 0.3-3, log-spaced) and the same
+    discrepancy in every run (a model-form error does not scale with the noise), fitted
+    with the weights 1/σ_run normalised to mean square 1 as the fit's. Returns the weighted
+    fit's arrays (weights in them), (J_PᵀWJ_P)⁻¹, s², the weighted estimate's error, the
+    equal-weight (ordinary) least squares' error, X, δ and y."""
+    phase = np.tile(np.arange(PER_CYCLE * CYCLES) / PER_CYCLE, RUNS)
+    runs = np.repeat(np.arange(RUNS), PER_CYCLE * CYCLES)
+    f = np.mod(phase, 1.0)
+    x = np.column_stack([np.clip(np.sin(2 * np.pi * f), 0, None) ** 2 * (1.0 + runs),
+                         np.sin(4 * np.pi * f) * (f >= 0.5) * (1.0 + runs)])  # fmt: skip
+    x = run_means_removed(x, runs)
+    delta = amplitude * np.tanh((f - 0.05) / 0.02) * np.exp(-(((f - 0.05) / 0.08) ** 2))
+    delta = run_means_removed(delta, runs)
+    sigma = np.geomspace(0.3, 3.0, RUNS)[::-1]
+    beta = np.array([1.0, -2.0])
+    y = x @ beta + delta + rng.normal(0.0, 1.0, x.shape[0]) * sigma[runs]
+    weights = 1.0 / sigma
+    weights /= np.sqrt(np.mean(weights[runs] ** 2))
+    jac = x * weights[runs][:, None]
+    inverse = np.linalg.inv(jac.T @ jac)
+    estimate = inverse @ jac.T @ (y * weights[runs])
+    residual = (x @ estimate - y) * weights[runs]
+    s2 = float(residual @ residual) / (y.size - 2)
+    arrays = FitArrays(jac, residual, runs, phase, weights)
+    ordinary = np.linalg.solve(x.T @ x, x.T @ y)
+    return arrays, inverse, s2, estimate - beta, ordinary - beta, x, delta
+
+
+def test_equal_weight_step_lands_on_the_ordinary_least_squares_estimate():
+    """On a linear model one Gauss-Newton step from the weighted optimum with every run
+    weighted alike is the ordinary least-squares estimate (the run weights divided out; a
+    step that kept them would be zero), and its residual is the ordinary one."""
+    rng = np.random.default_rng(5)
+    arrays, _, _, weighted, ordinary, x, _ = weighted_valve_case(rng)
+    equal = equal_weight(arrays, arrays.residual.size - 2)
+    assert np.linalg.norm(weighted - ordinary) > 0.01  # the two estimates differ
+    assert np.allclose(weighted + equal.shift, ordinary, rtol=0, atol=1e-10)
+    assert np.allclose(equal.inverse, np.linalg.inv(x.T @ x), rtol=1e-8)
+    assert equal_weight(FitArrays(arrays.jac, arrays.residual, arrays.runs, arrays.phase),
+                        10) is None  # fmt: skip
+
+
+def test_equal_weight_bias_holds_the_truth_and_bounds_the_known_shift():
+    """With the discrepancy the same in every run and the noise 10× apart, over 30 noise
+    draws: equal-weight-bias is centred on the equal-weight (ordinary least-squares)
+    estimate, holds both truths every time, and its bias bound from the residual alone
+    holds the true shift (XᵀX)⁻¹Xᵀδ of that estimate. Here the noise, not the discrepancy,
+    sets most runs' residual, and equal weights cost: its column-0 half-width is 1.6-2.5×
+    floor-bias's (measured), the price README "Uncertainty" weighs on the damper family."""
+    rng = np.random.default_rng(17)
+    for _ in range(30):
+        arrays, inverse, s2, weighted, ordinary, x, delta = weighted_valve_case(rng)
+        dof = arrays.residual.size - 2
+        methods, _ = covariance_methods(arrays, s2, dof, inverse, np.zeros(2, dtype=bool))
+        method = methods["equal-weight-bias"]
+        half = t_quantile(method.dof) * method.std_error_theta
+        assert np.allclose(weighted + method.shift, ordinary, rtol=0, atol=1e-10)
+        assert np.all(np.abs(ordinary) <= half), (ordinary, half)  # the truth inside
+        equal = equal_weight(arrays, dof)
+        bound = bias_bound(equal.arrays, equal.inverse, systematic_envelope(equal.arrays))
+        assert np.all(bound >= np.abs(np.linalg.solve(x.T @ x, x.T @ delta)))
+
+
+def test_a_shifted_interval_is_centred_on_the_estimate_plus_its_shift():
+    """FitResult's intervals of a method with a shift (equal-weight-bias) are centred on the
+    estimate moved by the shift in θ: a log-scaled parameter's centre value·e^Δ, a linear
+    one's value + (dp/dθ)·Δ; without a shift, on the estimate."""
+    from types import SimpleNamespace
+
+    from fdident.identify.result import _intervals
+    from fdident.identify.uncertainty import Covariance
+
+    problem = SimpleNamespace(free=["a", "b"], scaling=SimpleNamespace(kinds=["log", "linear"]))
+    values, slope = np.array([2.0, 10.0]), np.array([2.0, 3.0])
+    cov = Covariance("x", np.diag([0.01, 0.04]), 10**6, shift=np.array([0.5, -1.0]))
+    _, ci = _intervals(problem, values, slope, cov)
+    t = t_quantile(10**6)
+    centre_a = 2.0 * np.exp(0.5)
+    assert np.allclose(ci["a"], (centre_a * np.exp(-t * 0.1), centre_a * np.exp(t * 0.1)))
+    assert np.allclose(ci["b"], (10.0 - 3.0 - t * 0.6, 10.0 - 3.0 + t * 0.6))
+    cov.shift = None
+    _, ci = _intervals(problem, values, slope, cov)
+    assert np.allclose(ci["b"], (10.0 - t * 0.6, 10.0 + t * 0.6))
+
+
+def test_floor_quadrature_combines_the_floor_and_the_bound_in_quadrature():
+    """floor-quadrature's t·standard error is √((t·se_floor)² + (1.2·bound)²) exactly (not
+    the sum, which is floor-bias), and on the valve case it holds both truths in 30 of 30
+    draws."""
+    rng = np.random.default_rng(7)
+    for _ in range(30):
+        arrays, inverse, s2, error, _ = valve_case(rng)
+        dof = arrays.residual.size - 2
+        methods, _ = covariance_methods(arrays, s2, dof, inverse, np.zeros(2, dtype=bool))
+        floor = methods["jackknife-floor"]
+        t = t_quantile(floor.dof)
+        bound = bias_bound(arrays, inverse, systematic_envelope(arrays))
+        half = t * methods["floor-quadrature"].std_error_theta
+        assert np.allclose(half, np.hypot(t * floor.std_error_theta, QUADRATURE * bound))
+        assert np.all(np.abs(error) <= half)
