@@ -30,7 +30,7 @@ from __future__ import annotations
 import csv
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -64,6 +64,9 @@ class ParameterUncertainty:
         Bootstrap replicates of the free parameters [SI], one row each, or ``None``.
     replicate_method
         ``bootstrap-runs`` or ``bootstrap-cycles`` when there are replicates.
+    centre
+        The method's interval centre less the fitted values, in the coordinates, for a
+        method not centred on the fit's estimate (``equal-weight-bias``), else ``None``.
     """
 
     names: tuple[str, ...]
@@ -74,6 +77,7 @@ class ParameterUncertainty:
     method: str
     replicates: np.ndarray | None = None
     replicate_method: str | None = None
+    centre: np.ndarray | None = None
 
     @property
     def quantile(self) -> float:
@@ -167,9 +171,15 @@ def read_uncertainty(path: str | Path, method: str | None = None):
             raise ConfigError(f"coordinate {coordinates[name]!r} is not log or linear",
                               file=path, location=f"fit.intervals.covariance.{method}")  # fmt: skip
     replicates, replicate_method = _replicates(path, fit, names)
+    centre = recorded[method].get("centre")
+    try:
+        centre = None if centre is None else np.array(centre, dtype=float).reshape(len(names))
+    except (TypeError, ValueError) as exc:
+        where = f"fit.intervals.covariance.{method}.centre"
+        raise ConfigError(f"malformed centre: {exc}", file=path, location=where) from None
     return ParameterUncertainty(names, np.array(values), tuple(coordinates[n] for n in names),
                                 matrix, dof, str(method), replicates,
-                                replicate_method), None  # fmt: skip
+                                replicate_method, centre), None  # fmt: skip
 
 
 def _replicates(path: Path, fit: dict, names: tuple[str, ...]):
@@ -228,6 +238,9 @@ def propagate(quantity: Callable[[ParameterSet], np.ndarray], base: ParameterSet
         raise ConfigError(f"propagation {propagation!r} is not one of {', '.join(PROPAGATIONS)}",
                           location="--band")  # fmt: skip
     u = uncertainty
+    if u.centre is not None and propagation != "replicates":  # about the interval's centre
+        base = u.parameters(base, u.centre)
+        u = replace(u, values=np.array([base[n] for n in u.names]), centre=None)
     centre = np.asarray(quantity(base), dtype=float)
     if propagation == "replicates":
         if u.replicates is None:
@@ -275,16 +288,22 @@ def propagate(quantity: Callable[[ParameterSet], np.ndarray], base: ParameterSet
     return Band(centre, low, high, u.describe(propagation), samples + 1)
 
 
-def covariance_entry(names, kinds, scales, covariance_theta, dof) -> dict:
+def covariance_entry(names, kinds, scales, covariance_theta, dof, shift=None) -> dict:
     """The fitted.yaml entry of one covariance from the fit's scaled variables θ: a
     log-scaled θ = ln(p / p_start) is ln p up to a constant (coordinate ``log``); an affine
-    θ = (p − p_start) / s gives Cov(p) = s_i·s_j·Cov(θ) (coordinate ``linear``, SI)."""
+    θ = (p − p_start) / s gives Cov(p) = s_i·s_j·Cov(θ) (coordinate ``linear``, SI). A
+    method centred away from the estimate by ``shift`` (θ) records it as ``centre`` in the
+    same coordinates."""
     s = np.array([1.0 if k == "log" else sc for k, sc in zip(kinds, scales, strict=True)])
     matrix = np.asarray(covariance_theta, dtype=float) * np.outer(s, s)
+    extra = {}
+    if shift is not None:
+        extra["centre"] = [float(f"{v:.8g}") for v in np.nan_to_num(np.asarray(shift) * s)]
     return {
         "dof": int(dof),
         "coordinates": {
             n: ("log" if k == "log" else "linear") for n, k in zip(names, kinds, strict=True)
         },  # fmt: skip
         "matrix": [[float(f"{v:.8g}") for v in row] for row in matrix],
+        **extra,
     }

@@ -101,7 +101,8 @@ class FitResult:
         for method, cov in methods.items():
             errors[method], intervals[method] = _intervals(problem, values, slope, cov)
             covariances[method] = covariance_entry(problem.free, scaling.kinds, scaling.scales,
-                                                   cov.covariance_theta, cov.dof)  # fmt: skip
+                                                   cov.covariance_theta, cov.dof,
+                                                   cov.shift)  # fmt: skip
         offsets = w[problem.index_offsets]
         names = [lay.name for lay in problem.layouts]
         model_force, measured = problem.model_forces(w)
@@ -297,6 +298,15 @@ class FitResult:
         if self.adequacy is not None:
             shows = (", which counts the model-form error this fit's residual shows"
                      if not self.adequacy.adequate else "")  # fmt: skip
+        if self.interval_method == "equal-weight-bias":
+            return ("the fit is not adequate: its residual repeats every cycle, a model-form "
+                    "error, so the interval is centred on the equal-weight estimate (every "
+                    "run weighted alike, one Gauss-Newton step from the fit: the noise "
+                    "weights trust the quiet runs more than their misfit warrants) and adds "
+                    "to its Wald interval 1.5 times the largest shift of each parameter by a "
+                    "discrepancy as large as that systematic misfit; it need not be centred "
+                    "on the fitted value; chosen by measurement "
+                    "(benchmarks/bench_coverage.py)")  # fmt: skip
         if self.interval_method == "floor-bias":
             return ("the fit is not adequate: its residual repeats every cycle, a model-form "
                     "error, so the interval adds to the runs' disagreement the largest shift "
@@ -446,7 +456,7 @@ def _intervals(problem, values, slope, cov: Covariance):
 
 def choose_method(adequacy: Adequacy | None, intervals: dict, methods: dict) -> str:
     """The interval in ``ci95``: the model-form one when the data show model-form error (the
-    fit is not adequate; floor-bias, with fewer than MIN_JACKKNIFE_RUNS runs set
+    fit is not adequate; equal-weight-bias, with fewer than MIN_JACKKNIFE_RUNS runs set
     membership), else the statistical default (both chosen by measurement,
     benchmarks/bench_coverage.py); with fewer than MIN_JACKKNIFE_RUNS runs the cycle
     sandwich, and with fewer than MIN_BLOCKS cycles Wald (a covariance estimated from a

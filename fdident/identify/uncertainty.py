@@ -86,9 +86,10 @@ METHODS = {
 # Chosen by measurement (benchmarks/bench_coverage.py): the interval in ci95 of an adequate
 # fit, and of one whose residual shows model-form error.
 STATISTICAL_METHOD = "jackknife-floor"
-# The model-form interval, in order of preference: floor-bias needs the run jackknife
-# (MIN_JACKKNIFE_RUNS runs); with fewer runs set membership.
-MODEL_FORM_METHODS = ("floor-bias", "set-membership")
+# The model-form interval, in order of preference: equal-weight-bias (MIN_JACKKNIFE_RUNS
+# runs and the run weights), floor-bias (the run jackknife: MIN_JACKKNIFE_RUNS runs); with
+# fewer runs set membership.
+MODEL_FORM_METHODS = ("equal-weight-bias", "floor-bias", "set-membership")
 FALLBACK_METHOD = "sandwich-cycles"  # in ci95 when there are fewer than MIN_JACKKNIFE_RUNS
 MIN_JACKKNIFE_RUNS = 6
 MIN_BLOCKS = 10  # cycles for the cycle sandwich in ci95 (fewer: Wald)
@@ -241,8 +242,8 @@ def covariance_methods(
         keep("floor-bias", widened(floor, bound, t_quantile(groups)), groups)
         keep("floor-quadrature", quadrature_interval(floor, bound, t_quantile(groups)), groups)
     # The bias-bound interval of the equal-weight estimate, centred on it (misfit.equal_weight).
-    equal = equal_weight(arrays, dof)
-    if equal is not None:
+    equal = equal_weight(arrays, dof) if n_runs >= MIN_JACKKNIFE_RUNS else None
+    if equal is not None:  # measured with 9 runs (benchmarks/bench_coverage.py)
         envelope = systematic_envelope(equal.arrays)
         bound = bias_bound(equal.arrays, equal.inverse, envelope)
         cov = np.nan_to_num(equal.s2 * equal.inverse)
