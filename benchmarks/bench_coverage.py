@@ -44,13 +44,18 @@ Targets: the default (``ci95`` of the default fit) holds >= 93 % (goal 95 %); wh
 Wald interval already holds the truth, the default is at most 3× wider (median).
 
 The fits are the expensive part: ``--save DIR`` keeps, per damper, what the interval
-methods need of the default fit (``fdident.identify.misfit.FitArrays``, (J_PᵀWJ_P)⁺, s²,
+methods need of the default fit (``fdident.identify.misfit.FitArrays`` with its run weights,
+(J_PᵀWJ_P)⁺, s²,
 the scaled-to-physical conversion, the truth: ``damper_NN.npz``) and its row
 (``damper_NN.json``); ``--evaluate DIR`` computes every interval of the default fits again
 from those by today's code, without refitting (seconds), and says to what precision it
 reproduces the fits' own intervals; ``--candidates`` adds variants of the model-form
 intervals (:func:`candidates`). The unweighted fit's intervals are not saved: the
-"unweighted" rows of a method defined differently since the fit are left out.
+"unweighted" rows of a method defined differently since the fit are left out. A fit saved
+without its run weights (before they were saved) has no ``equal-weight-bias`` (``ci95`` is
+then ``floor-bias``). ``--first I`` starts the family at damper I (the same dampers as the
+first run's I, I+1, …: the damper's seed is ``--seed`` + its index), to add dampers to a
+saved family.
 """
 
 from __future__ import annotations
@@ -222,7 +227,11 @@ def candidates(arrays, saved: dict) -> dict:
     """Variants of the model-form intervals (``--candidates``): the envelope's bins per
     cycle K and significance z, the factor c on the bound, a sign per sample, the
     combination with the standard error, and the statistical part (Wald or the run
-    jackknife floored by Wald)."""
+    jackknife floored by Wald); the floor and the bound in quadrature with factors 1-1.5; a
+    smooth discrepancy (H cycle harmonics per run, :func:`smooth_bound`); and, where the
+    saved fit has its run weights, the bias-bound interval centred on a reweighted estimate
+    (one Gauss-Newton step): every run alike ("equal") or each run by 1/(σ² + c·ē²), its
+    noise and c times its systematic envelope's mean square ("misfit-weighted c")."""
     from fdident.identify import misfit
     from fdident.identify.uncertainty import Covariance
 
@@ -250,6 +259,83 @@ def candidates(arrays, saved: dict) -> dict:
             for c in (1.0, 1.5):
                 label = f"bias K={per_cycle} z={significance:g} per sample wald+{c:g}x"
                 out[label] = Covariance(label, misfit.widened(wald, c * bound, t), dof)
+    bound = misfit.bias_bound(arrays, inverse, misfit.systematic_envelope(arrays))
+    if floor is not None:
+        cov, t_floor = np.nan_to_num(floor.covariance_theta), t_quantile(floor.dof)
+        for c in (1.0, 1.1, 1.2, 1.3, 1.4, 1.5):
+            label = f"floor quadrature {c:g}x"
+            out[label] = Covariance(label, misfit.quadrature_interval(cov, bound, t_floor, c),
+                                    floor.dof)  # fmt: skip
+    for harmonics in (2, 4, 8, 16):
+        smooth = smooth_bound(arrays, inverse, harmonics)
+        for c in (1.0, 1.5):
+            label = f"smooth H={harmonics} wald+{c:g}x"
+            out[label] = Covariance(label, misfit.widened(wald, c * smooth, t), dof)
+    if arrays.weights is not None:
+        noise, misfit2 = run_noise_and_misfit(arrays)
+        per_row = {"equal": 1.0 / np.asarray(arrays.weights)[arrays.runs]}
+        for c in (1.0, 4.0):
+            per_row[f"misfit-weighted {c:g}"] = 1.0 / np.sqrt(noise + c * misfit2)
+        for name, factor in per_row.items():
+            step = reweighted(arrays, factor, dof)
+            bound = misfit.bias_bound(step.arrays, step.inverse,
+                                      misfit.systematic_envelope(step.arrays))  # fmt: skip
+            for c in (1.25, 1.5, 1.75):
+                label = f"{name} centre wald+{c:g}x"
+                cov = misfit.widened(np.nan_to_num(step.s2 * step.inverse), c * bound, t)
+                out[label] = Covariance(label, cov, dof, shift=step.shift)
+    return out
+
+
+def reweighted(arrays, factor: np.ndarray, dof: int):
+    """:func:`fdident.identify.misfit.equal_weight` with each row's weight multiplied by
+    ``factor`` instead of divided by its run's weight (a weight per run)."""
+    from fdident.identify import misfit
+
+    runs = np.unique(arrays.runs)
+    per_run = np.array([factor[arrays.runs == r][0] for r in runs])
+    scaled = misfit.FitArrays(arrays.jac, arrays.residual, arrays.runs, arrays.phase,
+                              1.0 / per_run)  # fmt: skip
+    return misfit.equal_weight(scaled, dof)
+
+
+def run_noise_and_misfit(arrays) -> tuple[np.ndarray, np.ndarray]:
+    """Per row, its run's noise variance σ² (the pooled spread within fine phase bins) and
+    the mean square of its run's systematic envelope (weighted units)."""
+    from fdident.identify import misfit
+
+    e2 = misfit.systematic_envelope(arrays).row_values() ** 2
+    noise, mean_e2 = np.zeros(arrays.runs.size), np.zeros(arrays.runs.size)
+    for run in np.unique(arrays.runs):
+        rows = arrays.runs == run
+        phase, r = arrays.phase[rows], arrays.residual[rows]
+        n_fine = max(8, int(phase.size / max(float(np.ptp(phase)), 1e-9)))
+        fine = np.minimum((np.mod(phase, 1.0) * n_fine).astype(int), n_fine - 1)
+        count = np.bincount(fine, minlength=n_fine).astype(float)
+        mean = np.bincount(fine, r, minlength=n_fine) / np.maximum(count, 1)
+        squares = np.bincount(fine, (r - mean[fine]) ** 2, minlength=n_fine)
+        used = count >= 2
+        noise[rows] = float(np.sum(squares[used])) / max(float(np.sum(count[used] - 1)), 1.0)
+        mean_e2[rows] = float(np.mean(e2[rows]))
+    return noise, mean_e2
+
+
+def smooth_bound(arrays, inverse, harmonics: int) -> np.ndarray:
+    """The smooth-discrepancy bound: δ per run a sum of ``harmonics`` cycle harmonics whose
+    energy is the run's systematic envelope's (Σ_t e_t²); the worst |g_iᵀδ| is then, by
+    Cauchy-Schwarz, Σ_run √E_run·‖Q_runᵀ g_i‖ (Q an orthonormal basis of the harmonics)."""
+    from fdident.identify import misfit
+
+    g = misfit.gain(arrays, inverse)
+    e2 = misfit.systematic_envelope(arrays).row_values() ** 2
+    out = np.zeros(g.shape[0])
+    for run in np.unique(arrays.runs):
+        rows = np.flatnonzero(arrays.runs == run)
+        k = np.arange(1, harmonics + 1)
+        angle = 2 * np.pi * np.outer(arrays.phase[rows], k)
+        basis = np.column_stack([np.cos(angle), np.sin(angle)])
+        q, _ = np.linalg.qr(basis - basis.mean(axis=0))
+        out += np.sqrt(float(np.sum(e2[rows]))) * np.linalg.norm(g[:, rows] @ q, axis=1)
     return out
 
 
@@ -438,6 +524,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=20, help="dampers (default 20)")
     ap.add_argument("--seed", type=int, default=2026)
+    ap.add_argument("--first", type=int, default=0, help="first damper's index (default 0)")
     ap.add_argument("--plan", choices=sorted(PLANS), default="example")
     ap.add_argument("--smoothing", type=float, default=0.05, help="generating smoothing [MPa]")
     ap.add_argument("--xnoise", type=float, default=5e-6, help="displacement noise [m]")
@@ -479,7 +566,7 @@ def main() -> None:
          "smoothing": args.smoothing, "xnoise": args.xnoise, "seed": args.seed + i,
          "after": not args.before_only, "bootstrap": args.bootstrap, "profile": args.profile,
          "settings": settings, "save": args.save}
-        for i in range(args.n)
+        for i in range(args.first, args.first + args.n)
     ]  # fmt: skip
     finished: dict[int, dict] = {}
 

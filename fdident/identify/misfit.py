@@ -15,10 +15,24 @@ the worst case with every bin's sign aligned with G. The residual shows δ less 
 the parameters absorbed (J_P·Δθ leaves no residual), so the bound is taken ABSORBED = 1.5
 times (measured: a factor 1 holds 83 of 120 on the model-form family, 1.5 holds 116). The
 interval is Wald's ± that (added to the t·standard error: the statistical and the
-systematic error in the worst case together). ``floor-bias``, the interval in ``ci95`` of a
-fit that is not adequate, adds the bound without the factor to the run jackknife floored at
-Wald, whose run-to-run disagreement carries what the envelope cannot see
+systematic error in the worst case together). ``floor-bias`` (in ``ci95`` of a fit that is
+not adequate before ``equal-weight-bias``) adds the bound without the factor to the run
+jackknife floored at Wald, whose run-to-run disagreement carries what the envelope cannot see
 (:mod:`fdident.identify.uncertainty`).
+
+Two more combine the same bound differently. ``floor-quadrature`` takes the jackknife
+floor's t·standard error and QUADRATURE = 1.2 times the bound in quadrature (independent
+errors). ``equal-weight-bias``, the interval in ``ci95`` of a fit that is not adequate, moves
+the centre: the noise weights 1/σ_run trust the quiet runs, but where the fit is not
+adequate the model-form error, not the noise, sets their residual, and the weighted estimate
+is further off than one that weights every run alike (measured, benchmarks/bench_coverage.py).
+:func:`equal_weight` takes one Gauss-Newton step from the weighted optimum to the
+equal-weight least squares (exact for a linear model), and the interval is that estimate ±
+its Wald t·standard error + ABSORBED times its own bias bound (the bias-bound recipe on the
+equal-weight residual, none of its constants changed); it need not hold the fitted value at
+its centre (:class:`fdident.identify.uncertainty.Covariance` ``shift``). Where the noise, not
+the misfit, sets the residual of most runs equal weights cost width (a linear case in
+tests/identify/test_misfit.py: 1.6-2.5× floor-bias's).
 
 Everything here works on :class:`FitArrays`, the arrays a fit's intervals need (the
 benchmark saves them and evaluates the methods again without refitting).
