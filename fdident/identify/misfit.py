@@ -16,14 +16,15 @@ the parameters absorbed (J_P·Δθ leaves no residual), so the bound is taken AB
 times (measured: a factor 1 holds 83 of 120 on the model-form family, 1.5 holds 116). The
 interval is Wald's ± that (added to the t·standard error: the statistical and the
 systematic error in the worst case together). ``floor-bias`` (in ``ci95`` of a fit that is
-not adequate before ``equal-weight-bias``) adds the bound without the factor to the run
+not adequate before ``floor-quadrature``) adds the bound without the factor to the run
 jackknife floored at Wald, whose run-to-run disagreement carries what the envelope cannot see
 (:mod:`fdident.identify.uncertainty`).
 
-Two more combine the same bound differently. ``floor-quadrature`` takes the jackknife
-floor's t·standard error and QUADRATURE = 1.2 times the bound in quadrature (independent
-errors). ``equal-weight-bias``, the interval in ``ci95`` of a fit that is not adequate, moves
-the centre: the noise weights 1/σ_run trust the quiet runs, but where the fit is not
+Two more combine the same bound differently. ``floor-quadrature``, the interval in ``ci95``
+of a fit that is not adequate, takes the jackknife floor's t·standard error and
+QUADRATURE = 1.2 times the bound in quadrature (the statistical and the systematic error
+taken as independent, not in the worst case together). ``equal-weight-bias`` moves the
+centre: the noise weights 1/σ_run trust the quiet runs, but where the fit is not
 adequate the model-form error, not the noise, sets their residual, and the weighted estimate
 is further off than one that weights every run alike (measured, benchmarks/bench_coverage.py).
 :func:`equal_weight` takes one Gauss-Newton step from the weighted optimum to the
@@ -52,8 +53,8 @@ SIGNIFICANCE = 0.0  # a bin's debiased mean square counts above this many standa
 ABSORBED = 1.5  # factor on the bound: the residual shows δ less the part θ absorbed
 MIN_CYCLES = 1.5  # recorded cycles below which nothing repeats to tell δ from noise
 # floor-quadrature's factor on the bound, chosen on seeds 2026 and 3026 of the model-form
-# family among 1.0-1.5 (1.2: 163/168 at 16.7x today's Wald) and held out on 4026 and 5026
-# (118/120 at 17.6x against floor-bias's 120/120 at 22.1x):
+# family (28 dampers) among 1.0-1.5 (1.2: 163/168, where 1.0 held 157/168) and held out on
+# seeds 4026, 5026 and 6026 (28 dampers: 164/168; benchmarks/bench_coverage.py):
 QUADRATURE = 1.2
 
 

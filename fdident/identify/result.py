@@ -298,20 +298,12 @@ class FitResult:
         if self.adequacy is not None:
             shows = (", which counts the model-form error this fit's residual shows"
                      if not self.adequacy.adequate else "")  # fmt: skip
-        if self.interval_method == "equal-weight-bias":
+        if self.interval_method == "floor-quadrature":
             return ("the fit is not adequate: its residual repeats every cycle, a model-form "
-                    "error, so the interval is centred on the equal-weight estimate (every "
-                    "run weighted alike, one Gauss-Newton step from the fit: the noise "
-                    "weights trust the quiet runs more than their misfit warrants) and adds "
-                    "to its Wald interval 1.5 times the largest shift of each parameter by a "
-                    "discrepancy as large as that systematic misfit; it need not be centred "
-                    "on the fitted value; chosen by measurement "
+                    "error, so the interval combines the runs' disagreement with the largest "
+                    "shift of each parameter by a discrepancy as large as that systematic "
+                    "misfit (1.2 times, in quadrature); chosen by measurement "
                     "(benchmarks/bench_coverage.py)")  # fmt: skip
-        if self.interval_method == "floor-bias":
-            return ("the fit is not adequate: its residual repeats every cycle, a model-form "
-                    "error, so the interval adds to the runs' disagreement the largest shift "
-                    "of each parameter by a discrepancy as large as that systematic misfit; "
-                    "chosen by measurement (benchmarks/bench_coverage.py)")  # fmt: skip
         if self.interval_method == "set-membership":
             return ("the fit is not adequate: its residual repeats every cycle, a model-form "
                     "error, so the interval holds every parameter set whose fit is worse by "
@@ -456,7 +448,7 @@ def _intervals(problem, values, slope, cov: Covariance):
 
 def choose_method(adequacy: Adequacy | None, intervals: dict, methods: dict) -> str:
     """The interval in ``ci95``: the model-form one when the data show model-form error (the
-    fit is not adequate; equal-weight-bias, with fewer than MIN_JACKKNIFE_RUNS runs set
+    fit is not adequate; floor-quadrature, with fewer than MIN_JACKKNIFE_RUNS runs set
     membership), else the statistical default (both chosen by measurement,
     benchmarks/bench_coverage.py); with fewer than MIN_JACKKNIFE_RUNS runs the cycle
     sandwich, and with fewer than MIN_BLOCKS cycles Wald (a covariance estimated from a

@@ -86,10 +86,9 @@ METHODS = {
 # Chosen by measurement (benchmarks/bench_coverage.py): the interval in ci95 of an adequate
 # fit, and of one whose residual shows model-form error.
 STATISTICAL_METHOD = "jackknife-floor"
-# The model-form interval, in order of preference: equal-weight-bias (MIN_JACKKNIFE_RUNS
-# runs and the run weights), floor-bias (the run jackknife: MIN_JACKKNIFE_RUNS runs); with
-# fewer runs set membership.
-MODEL_FORM_METHODS = ("equal-weight-bias", "floor-bias", "set-membership")
+# The model-form interval, in order of preference: floor-quadrature needs the run jackknife
+# (MIN_JACKKNIFE_RUNS runs); with fewer runs set membership.
+MODEL_FORM_METHODS = ("floor-quadrature", "set-membership")
 FALLBACK_METHOD = "sandwich-cycles"  # in ci95 when there are fewer than MIN_JACKKNIFE_RUNS
 MIN_JACKKNIFE_RUNS = 6
 MIN_BLOCKS = 10  # cycles for the cycle sandwich in ci95 (fewer: Wald)
@@ -244,10 +243,9 @@ def covariance_methods(
     # The bias-bound interval of the equal-weight estimate, centred on it (misfit.equal_weight).
     equal = equal_weight(arrays, dof) if n_runs >= MIN_JACKKNIFE_RUNS else None
     if equal is not None:  # measured with 9 runs (benchmarks/bench_coverage.py)
-        envelope = systematic_envelope(equal.arrays)
-        bound = bias_bound(equal.arrays, equal.inverse, envelope)
+        own = bias_bound(equal.arrays, equal.inverse, systematic_envelope(equal.arrays))
         cov = np.nan_to_num(equal.s2 * equal.inverse)
-        keep("equal-weight-bias", widened(cov, ABSORBED * bound, t), dof)
+        keep("equal-weight-bias", widened(cov, ABSORBED * own, t), dof)
         out["equal-weight-bias"].shift = np.where(undetermined, np.nan, equal.shift)
     # Local set membership: each parameter's tolerance the envelope's energy seen through
     # its row of G (never narrower than Wald).

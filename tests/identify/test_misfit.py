@@ -230,10 +230,13 @@ def test_a_shifted_interval_is_centred_on_the_estimate_plus_its_shift():
 
 
 def test_floor_quadrature_combines_the_floor_and_the_bound_in_quadrature():
-    """floor-quadrature's t·standard error is √((t·se_floor)² + (1.2·bound)²) exactly (not
-    the sum, which is floor-bias), and on the valve case it holds both truths in 30 of 30
-    draws."""
+    """floor-quadrature (ci95 of a fit that is not adequate) has the t·standard error
+    √((t·se_floor)² + (1.2·bound)²) exactly, not the sum (floor-bias). On the valve case,
+    where Wald misses the sensitive parameter every time, it holds both truths in 30 of 30
+    draws, each interval narrower than floor-bias's. Measured: 0.85-1.00 of floor-bias's
+    half-width for column 0, 0.77-0.88 for column 1."""
     rng = np.random.default_rng(7)
+    wald_held = 0
     for _ in range(30):
         arrays, inverse, s2, error, _ = valve_case(rng)
         dof = arrays.residual.size - 2
@@ -244,3 +247,23 @@ def test_floor_quadrature_combines_the_floor_and_the_bound_in_quadrature():
         half = t * methods["floor-quadrature"].std_error_theta
         assert np.allclose(half, np.hypot(t * floor.std_error_theta, QUADRATURE * bound))
         assert np.all(np.abs(error) <= half)
+        wider = t_quantile(methods["floor-bias"].dof) * methods["floor-bias"].std_error_theta
+        assert np.all(half < wider)
+        wald = t_quantile(methods["wald"].dof) * methods["wald"].std_error_theta
+        wald_held += int(np.all(np.abs(error) <= wald))
+    assert wald_held == 0
+
+
+def test_the_equal_weight_interval_leaves_the_other_methods_as_they_are():
+    """Every other method's covariance is the same whether the arrays carry run weights
+    (equal-weight-bias computed) or not: the equal-weight envelope and bound stay its own."""
+    rng = np.random.default_rng(23)
+    arrays, inverse, s2, _, _, _, _ = weighted_valve_case(rng)
+    dof = arrays.residual.size - 2
+    bare = FitArrays(arrays.jac, arrays.residual, arrays.runs, arrays.phase)
+    with_weights, _ = covariance_methods(arrays, s2, dof, inverse, np.zeros(2, dtype=bool))
+    without, _ = covariance_methods(bare, s2, dof, inverse, np.zeros(2, dtype=bool))
+    assert set(with_weights) - set(without) == {"equal-weight-bias"}
+    for method, cov in without.items():
+        assert np.allclose(with_weights[method].covariance_theta, cov.covariance_theta,
+                           rtol=1e-12, atol=0), method  # fmt: skip
