@@ -101,7 +101,8 @@ class FitResult:
         for method, cov in methods.items():
             errors[method], intervals[method] = _intervals(problem, values, slope, cov)
             covariances[method] = covariance_entry(problem.free, scaling.kinds, scaling.scales,
-                                                   cov.covariance_theta, cov.dof)  # fmt: skip
+                                                   cov.covariance_theta, cov.dof,
+                                                   cov.shift)  # fmt: skip
         offsets = w[problem.index_offsets]
         names = [lay.name for lay in problem.layouts]
         model_force, measured = problem.model_forces(w)
@@ -297,11 +298,12 @@ class FitResult:
         if self.adequacy is not None:
             shows = (", which counts the model-form error this fit's residual shows"
                      if not self.adequacy.adequate else "")  # fmt: skip
-        if self.interval_method == "floor-bias":
+        if self.interval_method == "floor-quadrature":
             return ("the fit is not adequate: its residual repeats every cycle, a model-form "
-                    "error, so the interval adds to the runs' disagreement the largest shift "
-                    "of each parameter by a discrepancy as large as that systematic misfit; "
-                    "chosen by measurement (benchmarks/bench_coverage.py)")  # fmt: skip
+                    "error, so the interval combines the runs' disagreement with the largest "
+                    "shift of each parameter by a discrepancy as large as that systematic "
+                    "misfit (1.2 times, in quadrature); chosen by measurement "
+                    "(benchmarks/bench_coverage.py)")  # fmt: skip
         if self.interval_method == "set-membership":
             return ("the fit is not adequate: its residual repeats every cycle, a model-form "
                     "error, so the interval holds every parameter set whose fit is worse by "
@@ -426,23 +428,27 @@ def conditioning_lines(conditioning) -> list[str]:
 
 def _intervals(problem, values, slope, cov: Covariance):
     """Standard errors [SI] and 95 % intervals of the free parameters from one covariance:
-    symmetric in the scaled θ (a log-scaled parameter's interval is a factor either way)."""
+    symmetric in the scaled θ (a log-scaled parameter's interval is a factor either way)
+    about the estimate, or about the estimate + ``cov.shift`` (θ) when the method has one."""
     t = t_quantile(cov.dof)
     std, ci = {}, {}
     for i, name in enumerate(problem.free):
         se = float(cov.std_error_theta[i]) if np.isfinite(cov.covariance_theta[i, i]) else math.nan
         std[name] = float(slope[i] * se)
+        shift = 0.0 if cov.shift is None else float(cov.shift[i])
         if problem.scaling.kinds[i] == "log":
+            centre = values[i] * math.exp(shift) if math.isfinite(shift) else values[i]
             spread = math.exp(min(t * se, 700.0)) if math.isfinite(se) else math.inf
-            ci[name] = (values[i] / spread, values[i] * spread)  # unresolved: (0, inf)
+            ci[name] = (centre / spread, centre * spread)  # unresolved: (0, inf)
         else:
-            ci[name] = (values[i] - t * std[name], values[i] + t * std[name])
+            centre = values[i] + slope[i] * shift if math.isfinite(shift) else values[i]
+            ci[name] = (centre - t * std[name], centre + t * std[name])
     return std, ci
 
 
 def choose_method(adequacy: Adequacy | None, intervals: dict, methods: dict) -> str:
     """The interval in ``ci95``: the model-form one when the data show model-form error (the
-    fit is not adequate; floor-bias, with fewer than MIN_JACKKNIFE_RUNS runs set
+    fit is not adequate; floor-quadrature, with fewer than MIN_JACKKNIFE_RUNS runs set
     membership), else the statistical default (both chosen by measurement,
     benchmarks/bench_coverage.py); with fewer than MIN_JACKKNIFE_RUNS runs the cycle
     sandwich, and with fewer than MIN_BLOCKS cycles Wald (a covariance estimated from a
