@@ -157,9 +157,9 @@ def test_default_intervals_hold_the_truth_where_todays_wald_intervals_do_not(fd_
     per-run noise varying 10× and displacement noise, fitted from 30 % off (dampers 0 and 1
     of benchmarks/bench_coverage.py). Today's Wald interval (the unweighted fit's) holds the
     truth in at most 3 of 12; the default (ci95; the fits are not adequate, so the
-    set-membership interval) in at least 11 of 12, and it is no interval of everything: a
+    floor-quadrature interval) in at least 11 of 12, and it is no interval of everything: a
     factor at most 8 either side of the estimate, A_PVO within ±15 %. Measured: Wald 0 of 12
-    (z up to 47), default 12 of 12, factors 1.08-5.95 (A_PVO 1.08, 1.10)."""
+    (z up to 47), default 12 of 12, factors 1.06-3.94 (A_PVO 1.09, 1.06)."""
     wald_held, default_held = 0, 0
     for seed in (2026, 2027):
         truth = perturbed(fd_truth, FAMILY_FREE, seed=seed, factor=1.3)
@@ -170,7 +170,7 @@ def test_default_intervals_hold_the_truth_where_todays_wald_intervals_do_not(fd_
         after = fit(traces, start, FAMILY_FREE)
         assert before.success and after.success
         assert not after.adequacy.adequate  # the model-form difference shows
-        assert after.interval_method == "floor-bias"
+        assert after.interval_method == "floor-quadrature"
         for k in FAMILY_FREE:
             low, high = before.intervals["wald"][k]
             wald_held += low <= truth[k] <= high
