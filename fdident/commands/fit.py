@@ -111,6 +111,10 @@ def run(args) -> int:
     start = load_parameters(args.params)
     free = free_names(args.free)
     settings = fit_settings_from_args(args)
+    if settings.held_tolerance or settings.held_sensitivity:  # refused before any fit
+        from fdident.identify.held import check_against
+
+        check_against(settings, free, start, file=args.config)
     if args.multistart < 0:
         raise FitError(f"--multistart must be >= 0, got {args.multistart}")
     if args.multistart:  # refuse a bad spread before any fitting

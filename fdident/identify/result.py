@@ -16,13 +16,13 @@ from fdident.errors import ConvergenceError
 from fdident.identify.adequacy import Adequacy, assess
 from fdident.identify.uncertainty import (
     FALLBACK_METHOD,
-    METHODS,
     MIN_BLOCKS,
     MIN_JACKKNIFE_RUNS,
     MODEL_FORM_METHODS,
     STATISTICAL_METHOD,
     Covariance,
     Uncertainty,
+    describe,
     t_quantile,
 )
 from fdident.parameters import SPECS, ParameterSet, parameters_document, write_yaml
@@ -69,6 +69,7 @@ class FitResult:
     noise: object = None  # fdident.identify.weights.RunNoise of a weighted fit
     # method -> fitted.yaml's covariance entry (fdident.bands.covariance_entry), for bands
     covariances: dict[str, dict] = field(default_factory=dict)
+    held: object = None  # fdident.identify.held.HeldTerm: what the held parameters do
 
     @property
     def warnings(self) -> list[str]:
@@ -167,7 +168,7 @@ class FitResult:
                 else "0.5 * sum(((F_model + offset - F_measured) / force_scale)^2)",
                 "intervals": {
                     "ci95": self.interval_method,
-                    "methods": {m: METHODS.get(m, m) for m in self.intervals},
+                    "methods": {m: describe(m) for m in self.intervals},
                     "why": self.method_reason(),
                     # for prediction bands (fdident.bands): ln p for log-scaled parameters,
                     # p [SI] for the others
@@ -253,6 +254,8 @@ class FitResult:
                 f"[{conv(low):.5g}, {conv(high):.5g}] | {self.interval_method} |"
             )
         lines += self.intervals_section()
+        if self.held is not None:
+            lines += self.held.report_lines()
         if self.adequacy is not None:
             lines += ["", "## Adequacy", "", f"- {self.adequacy.verdict()}"]
         lines += ["", "## Identifiability and warnings", ""]
@@ -293,6 +296,10 @@ class FitResult:
 
     def method_reason(self) -> str:
         """Why ``ci95`` holds the interval it holds."""
+        if self.interval_method.endswith("+held"):
+            from fdident.identify.held import reason
+
+            return reason(self)
         shows = ""
         if self.adequacy is not None:
             shows = (", which counts the model-form error this fit's residual shows"
@@ -337,7 +344,7 @@ class FitResult:
                 for m in methods
             ]
             lines.append(f"| {name} [{unit}] | " + " | ".join(cells) + " |")
-        lines += ["", *(f"- {m}: {METHODS.get(m, m)}." for m in methods)]
+        lines += ["", *(f"- {m}: {describe(m)}." for m in methods)]
         if self.noise is not None:
             lines += ["", "Per-run noise (fdident.identify.weights): force σ_F, displacement σ_x, "
                       "its effect on the model force σ_xF, the RMS residual and the run's "

@@ -12,7 +12,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from fdident.errors import ConfigError, FitError
-from fdident.identify import gauss_newton, weights
+from fdident.identify import gauss_newton, held, weights
 from fdident.identify.problem import ShootingProblem
 from fdident.identify.result import FitResult
 from fdident.identify.uncertainty import analyse
@@ -106,6 +106,14 @@ class FitSettings:
         (:mod:`fdident.identify.weights`). False: one noise level for all runs.
     model_options
         Model options (mapping of names to values).
+    held_tolerance
+        Relative 1-σ tolerance of parameters held at their start values (e.g. catalogue
+        values), ``{k_a: 0.3}`` for 30 % (the standard deviation of ln p): the fit reports
+        what they do to the fitted values and adds it to ``ci95``
+        (:mod:`fdident.identify.held`, consider covariance). Empty: none.
+    held_sensitivity
+        Further held parameters for the report's sensitivity table only (no tolerance): a
+        list of names, or ``all`` for every held parameter the model uses.
     """
 
     interval: float = 0.02
@@ -128,6 +136,8 @@ class FitSettings:
     threads: int = 2
     noise_weights: bool = True
     model_options: dict = field(default_factory=dict)
+    held_tolerance: dict = field(default_factory=dict)
+    held_sensitivity: list | str = field(default_factory=list)
 
     def validate(self) -> FitSettings:
         if self.solver not in SOLVERS:
@@ -148,6 +158,9 @@ class FitSettings:
         ):
             raise ConfigError(f"ipopt_options must map option names to values, got "
                               f"{self.ipopt_options!r}")  # fmt: skip
+        self.held_tolerance, self.held_sensitivity = held.check_settings(
+            self.held_tolerance, self.held_sensitivity
+        )
         return self
 
     @classmethod
@@ -161,6 +174,10 @@ class FitSettings:
             return cls(**data).validate()
         except TypeError as exc:
             raise ConfigError(str(exc), file=path) from None
+        except ConfigError as exc:  # name the file
+            if exc.file is not None:
+                raise
+            raise ConfigError(exc.message, file=path, location=exc.location) from None
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -221,6 +238,13 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
 
         mapping = ParameterMapping.build([r.name for r in runs], start, free, per_group,
                                          conditions, group_start)  # fmt: skip
+    holds = settings.held_tolerance or settings.held_sensitivity
+    if holds:  # refused before any fit
+        held.check_against(settings, free, start)
+        if mapping is not None:
+            raise ConfigError("held_tolerance and held_sensitivity are not computed for a fit "
+                              "with conditions.csv or --per-group", location="key "
+                              f"'{held.KEY}'")  # fmt: skip
     problem = ShootingProblem(runs, start, free, settings, progress=say, mapping=mapping)
     noise = None
     if settings.noise_weights:  # per-run weights from the force noise, then σ_eff at the fit
@@ -266,6 +290,9 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
         settings=settings,
     )
     result.noise = noise
+    if holds and success:
+        say("the held parameters' sensitivities (fdident.identify.held)")
+        held.attach(result, problem, w, settings)
     if decimated:
         result.provenance["decimated"] = decimated
     if mapping is not None:
