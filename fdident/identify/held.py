@@ -43,6 +43,7 @@ import numpy as np
 
 from fdident.errors import ConfigError
 from fdident.parameters import SPECS
+from fdident.units import from_si
 
 KEY = "held_tolerance"
 SENSITIVITY_KEY = "held_sensitivity"
@@ -64,6 +65,20 @@ def describe(method: str, base: str) -> str:
     return (f"{base}; plus the held parameters' tolerances (consider covariance): Cov + "
             "(z/t)²·S·diag(σ_h²)·Sᵀ, i.e. the half-widths added in quadrature, "
             "√((t·se)² + (1.96·se_held)²)")  # fmt: skip
+
+
+def describe_method(method: str) -> str:
+    """The text of an interval method: :data:`fdident.identify.uncertainty.METHODS`, or the
+    held term (``held`` alone, ``METHOD+held`` added to a method)."""
+    from fdident.identify.uncertainty import METHODS
+
+    if method in METHODS:
+        return METHODS[method]
+    if method == HELD:
+        return DESCRIPTION
+    if method.endswith(SUFFIX):
+        return describe(method, describe_method(method[: -len(SUFFIX)]))
+    return method
 
 
 def check_settings(tolerance, sensitivity, file=None) -> tuple[dict[str, float], list | str]:
@@ -201,7 +216,13 @@ class HeldTerm:
             "resulting standard error of ln p_free; se_per_percent = shift of each free "
             f"parameter in its statistical standard errors ({self.base_method}) per 1 % "
             "error of the held one",
-            "held_values": {h: float(self.values[h]) for h in self.held},
+            "held_values": {
+                h: {
+                    "value": from_si(self.values[h], SPECS[h].file_unit),
+                    "unit": SPECS[h].file_unit,
+                }
+                for h in self.held
+            },  # fmt: skip
             "tolerance": {h: self.tolerance[h] for h in self.held if h in self.tolerance},
             "sensitivity": {
                 f: {h: number(self.sensitivity[i, j]) for j, h in enumerate(self.held)}
@@ -256,7 +277,8 @@ class HeldTerm:
             lines += ["", f"No tolerances given (fit setting {KEY}, e.g. "
                       f"`{KEY}: {{{self.held[0]}: 0.2}}` for 20 % one sigma): the intervals "
                       "above do not count the held values' errors."]  # fmt: skip
-        lines += [f"- {n}" for n in self.notes]
+        if self.notes:
+            lines += ["", *(f"- {n}" for n in self.notes)]
         return lines
 
 
@@ -269,8 +291,14 @@ def sensitivity(problem, w: np.ndarray, held: list[str], inverse: np.ndarray,
     runs with the held parameters free as well (its own compiled sample map), started at
     the fitted values, evaluated once by single shooting from the fit's pinned starts with
     the fit's run weights."""
-    jac_h = held_jacobian(problem, w, held)
-    return -inverse @ (projected.T @ jac_h)
+    return consider(inverse, projected, held_jacobian(problem, w, held))
+
+
+def consider(inverse: np.ndarray, jac_free: np.ndarray, jac_held: np.ndarray) -> np.ndarray:
+    """S = −(J_fᵀWJ_f)⁺·J_fᵀW·J_h from ``inverse`` = (J_fᵀWJ_f)⁺ and the weighted Jacobians
+    (rows already carry √W): the Gauss–Newton shift of the least-squares optimum of the free
+    parameters per unit change of each held one."""
+    return -inverse @ (np.asarray(jac_free).T @ np.asarray(jac_held))
 
 
 def held_jacobian(problem, w: np.ndarray, held: list[str]) -> np.ndarray:

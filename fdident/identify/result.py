@@ -14,6 +14,7 @@ from fdident import __version__
 from fdident.bands import covariance_entry
 from fdident.errors import ConvergenceError
 from fdident.identify.adequacy import Adequacy, assess
+from fdident.identify.held import describe_method as describe
 from fdident.identify.uncertainty import (
     FALLBACK_METHOD,
     MIN_BLOCKS,
@@ -22,7 +23,6 @@ from fdident.identify.uncertainty import (
     STATISTICAL_METHOD,
     Covariance,
     Uncertainty,
-    describe,
     t_quantile,
 )
 from fdident.parameters import SPECS, ParameterSet, parameters_document, write_yaml

@@ -74,21 +74,6 @@ METHODS = {
     "with a random sign per cycle (fdident fit --bootstrap N --bootstrap-scheme cycles)",
 }
 
-
-def describe(method: str) -> str:
-    """The text of an interval method: METHODS, or the held-parameter term of
-    :mod:`fdident.identify.held` (``held`` alone, ``METHOD+held`` added to a method)."""
-    from fdident.identify import held
-
-    if method in METHODS:
-        return METHODS[method]
-    if method == held.HELD:
-        return held.DESCRIPTION
-    if method.endswith(held.SUFFIX):
-        return held.describe(method, describe(method[: -len(held.SUFFIX)]))
-    return method
-
-
 # Chosen by measurement (benchmarks/bench_coverage.py): the interval in ci95 of an adequate
 # fit, and of one whose residual shows model-form error.
 STATISTICAL_METHOD = "jackknife-floor"
