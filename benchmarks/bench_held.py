@@ -35,6 +35,15 @@ difference in statistical standard errors (``--no-refit`` skips it).
 
 Output: printed, ``benchmarks/results/held.md`` (``--md``) and ``held.csv`` (``--csv``).
 Target: ``ci95`` with the held term holds >= 93 % where today's misses.
+
+``--blind K``: instead, the first K dampers of ``benchmarks/bench_blind.py``'s family (seed
+2026, its data: the 74 runs of the Tab. 3 plan, 1 % force noise, 0.01 mm displacement noise)
+fitted as its FREE12 fits are, from Tab. 1 with k_a and p_max held at Tab. 1 while the
+truths' are Tab. 1 × exp(U(−ln 2, ln 2)), now with ``held_tolerance`` 0.4 for both (the
+standard deviation of that draw, ln 2/√3) and ``held_sensitivity: all``. Per fit: the free
+values beyond 3 standard errors of their truth with the statistical standard error and with
+the one that counts the held term, ci95's coverage without and with it, and the time of the
+held term beside the fit's (``held_blind.md``).
 """
 
 from __future__ import annotations
@@ -197,6 +206,114 @@ def write_outputs(rows, args, started) -> str:
     return text
 
 
+def blind_task(task: dict) -> dict:
+    """One damper of bench_blind's family, fitted as its FREE12 fits with the tolerances."""
+    import bench_blind
+
+    d = task["damper"]
+    settings = FitSettings(model_options={"accumulator_reference": d["reading"]},
+                           held_tolerance={"k_a": 0.4, "p_max": 0.4},
+                           held_sensitivity="all")  # fmt: skip
+    t0 = time.perf_counter()
+    result = fit(task["runs"], task["start"], bench_blind.FREE12, settings)
+    row = {"damper": d["index"], "success": bool(result.success), "wall": 0.0,
+           "held_wall": result.held.wall_time, "method": result.interval_method,
+           "adequate": bool(result.adequacy.adequate), "ratio": float(result.adequacy.ratio),
+           "factors": {h: d["factors"][h] for h in ("k_a", "p_max")}, "z": {}}  # fmt: skip
+    row["wall"] = time.perf_counter() - t0
+    term = result.held
+    total = np.sqrt(term.std_error_theta**2 + term.std_error() ** 2)
+    base = result.intervals[result.interval_method.removesuffix("+held")]
+    for i, k in enumerate(bench_blind.FREE12):
+        error = abs(math.log(result.parameters[k] / d["truth"][k]))
+        truth = d["truth"][k]
+        row["z"][k] = {
+            "statistical": error / term.std_error_theta[i],
+            "with held": error / total[i],
+            "ci95 without held": bool(base[k][0] <= truth <= base[k][1]),
+            "ci95 (with held)": bool(result.ci95[k][0] <= truth <= result.ci95[k][1]),
+        }
+    table = term.in_standard_errors()
+    top = np.argsort(-np.abs(np.nan_to_num(table)), axis=None)[:5]
+    pairs = zip(*np.unravel_index(top, table.shape), strict=True)
+    row["largest"] = [(term.free[i], term.held[j], float(table[i, j])) for i, j in pairs]
+    row["load"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
+    return row
+
+
+def blind_outputs(rows, args, started) -> str:
+    import bench_blind
+
+    loads = [r["load"] for r in rows]
+    lines = ["# Blind fits with held parameters' tolerances (benchmarks/bench_held.py --blind)",
+             "",
+             f"Synthetic data (not measured): the first {len(rows)} dampers of "
+             "benchmarks/bench_blind.py's family (seed 2026; 74 runs of the Tab. 3 plan, 2 cycles "
+             "at 1 kHz, 1 % force noise, 0.01 mm displacement noise, offsets ±5 N), fitted from "
+             "Tab. 1 with its FREE12 (k_a and p_max held at Tab. 1, the truths' × exp(U(−ln 2, "
+             "ln 2))), now with held_tolerance {k_a: 0.4, p_max: 0.4} and held_sensitivity: all. "
+             f"Date {dt.datetime.now():%Y-%m-%d %H:%M}; machine {platform.node() or '?'} "
+             f"({os.cpu_count()} cores, load {np.mean(loads):.1f} on average as the fits "
+             f"finished); wall {time.perf_counter() - started:.0f} s.", "",
+             "|z| = |ln fitted − ln truth| / se, se the statistical one (ci95's method) or the one "
+             "with the held term √(se² + se_held²).", "",
+             "| # | k_a, p_max truth / Tab. 1 | adequate (ratio) | ci95 method | beyond 3 se: "
+             "statistical | beyond 3 se: with held | ci95 held without / with | fit s | held "
+             "term s | largest sensitivities (se per 1 %) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    total = {"s": 0, "h": 0, "without": 0, "with": 0, "n": 0}
+    for r in rows:
+        z = r["z"]
+        stat = [f"{k} ({v['statistical']:.3g})" for k, v in z.items() if v["statistical"] > 3]
+        held = [f"{k} ({v['with held']:.3g})" for k, v in z.items() if v["with held"] > 3]
+        without = sum(v["ci95 without held"] for v in z.values())
+        within = sum(v["ci95 (with held)"] for v in z.values())
+        total["s"] += len(stat)
+        total["h"] += len(held)
+        total["without"] += without
+        total["with"] += within
+        total["n"] += len(z)
+        largest = ", ".join(f"{f}/{h} {v:+.3g}" for f, h, v in r["largest"][:3])
+        factors = ", ".join(f"{v:.2f}" for v in r["factors"].values())
+        lines.append(f"| {r['damper']} | {factors} | {r['adequate']} ({r['ratio']:.2f}) | "
+                     f"{r['method']} | {', '.join(stat) or '-'} | {', '.join(held) or '-'} | "
+                     f"{without}/{len(z)} / {within}/{len(z)} | {r['wall']:.0f} | "
+                     f"{r['held_wall']:.1f} | {largest} |")  # fmt: skip
+    lines += ["", f"Overall ({len(rows)} fits, {total['n']} values, {len(bench_blind.FREE12)} free "
+              f"each): beyond 3 se {total['s']} with the statistical se, {total['h']} with the "
+              f"held term; ci95 holds the truth {total['without']}/{total['n']} without the held "
+              f"term, {total['with']}/{total['n']} with it."]  # fmt: skip
+    text = "\n".join(lines) + "\n"
+    (OUT / args.md).write_text(text)
+    return text
+
+
+def run_blind(args) -> None:
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import bench_blind
+
+    base = load_parameters(bench_blind.TAB1)
+    plan = bench_blind.load_plan(bench_blind.PLAN)
+    family = bench_blind.draw_family(base, args.blind, 2026)
+    started = time.perf_counter()
+    tasks = []
+    for d in family:
+        traces, _ = synthesize(d["truth"], plan, noise=0.01, displacement_noise=1e-5,
+                               force_offset=5.0, cycles=2, sample_rate=1000.0,
+                               seed=1000 * 2026 + d["index"],
+                               simulator=bench_blind.Simulator(
+                                   {"accumulator_reference": d["reading"]}))  # fmt: skip
+        tasks.append({"damper": d, "runs": list(traces), "start": base})
+    rows = []
+    for task in tasks:
+        rows.append(blind_task(task))
+        print(f"damper {rows[-1]['damper']}: {rows[-1]['wall']:.0f} s", flush=True)
+        blind_outputs(rows, args, started)
+    print(blind_outputs(rows, args, started))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=6, help="dampers (default 6)")
@@ -207,10 +324,14 @@ def main() -> None:
     ap.add_argument("--xnoise", type=float, default=0.0, help="displacement noise [m]")
     ap.add_argument("--no-refit", action="store_true", help="skip the linearisation refit")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--blind", type=int, default=0, help="bench_blind's first K dampers")
     ap.add_argument("--md", default="held.md")
     ap.add_argument("--csv", default="held.csv")
     args = ap.parse_args()
     args.held = [h.strip() for h in args.held.split(",") if h.strip()]
+    if args.blind:
+        run_blind(args)
+        return
     base = load_parameters(CATALOGUE)
     started = time.perf_counter()
     tasks = [{"index": i, "base": base, "held": args.held, "sigma": args.tolerance,

@@ -18,3 +18,5 @@ mu_strategy: monotone
 ipopt_options: {}         # further IPOPT options as they are, e.g. {nlp_scaling_method: none}
 threads: 2
 model_options: {}         # e.g. {variant: conventional}
+held_tolerance: {}        # relative 1-sigma tolerance of held parameters, e.g. {k_a: 0.3, p_max: 0.4}: added to ci95 (docs/model.md, "Held parameters")
+held_sensitivity: []      # more held parameters for the report's sensitivity table only, or all

@@ -181,6 +181,8 @@ def bootstrap(result, traces, replicates: int, *, scheme: str = "runs", seed: in
     settings = result.settings
     if scheme == "cycles" and getattr(settings, "model_rate", 0.0):
         settings = replace(settings, model_rate=0.0)  # the replicates are at the fit's rate
+    if getattr(settings, "held_tolerance", None) or getattr(settings, "held_sensitivity", None):
+        settings = replace(settings, held_tolerance={}, held_sensitivity=[])  # the fit's own
     tasks = [
         {"runs": resample(result, traces, scheme, rng), "start": result.parameters,
          "free": list(result.free), "settings": settings}

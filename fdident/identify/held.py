@@ -402,3 +402,15 @@ def reason(result) -> str:
     return (f"{replace(result, interval_method=base).method_reason()}; with the error of the "
             f"parameters held at their start values added in quadrature (consider "
             f"covariance; tolerances, relative 1 σ: {tol})")  # fmt: skip
+
+
+def not_counted(result) -> list[str]:
+    """The report's line for a fit without held settings: the intervals do not count the
+    held values' errors, and how to see which matter."""
+    free = set(getattr(result, "free", ()))
+    return ["", "## Held parameters", "",
+            f"{len([n for n in SPECS if n not in free])} parameters are held at their start "
+            "values; the intervals above do not count their errors. Fit setting "
+            f"`{SENSITIVITY_KEY}: all` tabulates what a 1 % error of each does to the fitted "
+            f"values, `{KEY}: {{NAME: relative 1 σ}}` adds it to ci95 (docs/model.md, "
+            "'Held parameters')."]  # fmt: skip

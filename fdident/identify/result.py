@@ -256,6 +256,10 @@ class FitResult:
         lines += self.intervals_section()
         if self.held is not None:
             lines += self.held.report_lines()
+        else:
+            from fdident.identify.held import not_counted
+
+            lines += not_counted(self)
         if self.adequacy is not None:
             lines += ["", "## Adequacy", "", f"- {self.adequacy.verdict()}"]
         lines += ["", "## Identifiability and warnings", ""]
