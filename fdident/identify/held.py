@@ -248,16 +248,22 @@ class HeldTerm:
                  "(consider analysis, docs/model.md). Each cell is the shift of the free "
                  "parameter, in its statistical standard errors "
                  f"({self.base_method}), by a 1 % error of the held one, and in brackets "
-                 "the elasticity (% per %), linearised at the optimum.", "",
-                 "| free \\ held | " + " | ".join(self.held) + " |",
-                 "|---" * (len(self.held) + 1) + "|"]  # fmt: skip
-        for i, name in enumerate(self.free):
+                 "the elasticity (% per %), linearised at the optimum; the held parameters "
+                 "that matter most first.", "",
+                 "| held | value | " + " | ".join(self.free) + " |",
+                 "|---" * (len(self.free) + 2) + "|"]  # fmt: skip
+        order = np.argsort(-np.nanmax(np.abs(np.nan_to_num(table, nan=0.0)), axis=0),
+                           kind="stable")  # fmt: skip
+        for j in order:
+            name = self.held[j]
+            unit = SPECS[name].file_unit
             cells = [
                 "n/a" if not np.isfinite(table[i, j])
                 else f"{table[i, j]:+.3g} ({self.sensitivity[i, j]:+.3g})"
-                for j in range(len(self.held))
+                for i in range(len(self.free))
             ]  # fmt: skip
-            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+            value = f"{from_si(self.values[name], unit):.5g} {unit}"
+            lines.append(f"| {name} | {value} | " + " | ".join(cells) + " |")
         if self.tolerance:
             shares = self.shares()
             se_held = self.std_error()
@@ -407,9 +413,14 @@ def reason(result) -> str:
 def not_counted(result) -> list[str]:
     """The report's line for a fit without held settings: the intervals do not count the
     held values' errors, and how to see which matter."""
+    from fdident.model.damper import ModelOptions
+
     free = set(getattr(result, "free", ()))
+    options = getattr(result.settings, "model_options", None) or {}
+    unused = set(ModelOptions.from_mapping(options).unused_parameters())
+    held = [n for n in SPECS if n not in free and n not in unused]
     return ["", "## Held parameters", "",
-            f"{len([n for n in SPECS if n not in free])} parameters are held at their start "
+            f"{len(held)} parameters are held at their start "
             "values; the intervals above do not count their errors. Fit setting "
             f"`{SENSITIVITY_KEY}: all` tabulates what a 1 % error of each does to the fitted "
             f"values, `{KEY}: {{NAME: relative 1 σ}}` adds it to ci95 (docs/model.md, "
