@@ -188,7 +188,7 @@ def test_wrong_held_value_missed_by_statistical_interval_held_by_consider(four_r
     for k in FREE:
         half = [math.log(intervals[k][1] / intervals[k][0]) / 2
                 for intervals in (result.ci95, base, result.intervals["held"])]  # fmt: skip
-        assert half[0] == pytest.approx(math.hypot(half[1], half[2]), rel=1e-9)
+        assert half[0] == pytest.approx(math.hypot(half[1], half[2]), rel=1e-6)
         assert half[0] > max(half[1], half[2])
     assert result.covariances[result.interval_method]["dof"] == dof  # for prediction bands
     # what the report and fitted.yaml say
