@@ -176,6 +176,16 @@ def write_outputs(rows, args, started) -> str:
     for s in summarise(rows):
         lines.append(f"| {s['method']} | {s['held']}/{s['n']} | {100 * s['held'] / s['n']:.0f} % "
                      f"| {s['median_width']:.2f} | {s['miss_held']}/{s['miss_n']} |")  # fmt: skip
+    for adequate in (True, False):
+        part = [r for r in rows if r["adequate"] is adequate]
+        if not part:
+            continue
+        cells = []
+        for s in summarise(part):
+            if s["method"] in ("ci95 without held", "ci95 (with held)"):
+                cells.append(f"{s['method']} {s['held']}/{s['n']}")
+        lines += ["", f"{'Adequate' if adequate else 'Not adequate'} fits ({len(part)}): "
+                  f"{', '.join(cells)}."]  # fmt: skip
     lines += ["", "Per damper (z: (ln fitted − ln truth) / statistical se; linearisation: the "
               "refit with the held values at the truth's, actual move of ln p_free against "
               "S·Δ ln p_held):", "",
@@ -195,12 +205,13 @@ def write_outputs(rows, args, started) -> str:
     (OUT / args.md).write_text(text)
     with open(OUT / args.csv, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["damper", "interval", "parameter", "truth", "fitted", "low", "high", "held"])
+        w.writerow(["damper", "adequate", "interval", "parameter", "truth", "fitted", "low",
+                    "high", "held"])  # fmt: skip
         for r in rows:
             for method, intervals in r["intervals"].items():
                 for k in FREE:
                     low, high = intervals[k]
-                    w.writerow([r["damper"], method, k, f"{r['truth'][k]:.6g}",
+                    w.writerow([r["damper"], int(r["adequate"]), method, k, f"{r['truth'][k]:.6g}",
                                 f"{r['values'][k]:.6g}", f"{low:.6g}", f"{high:.6g}",
                                 int(low <= r["truth"][k] <= high)])  # fmt: skip
     return text
