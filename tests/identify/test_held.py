@@ -198,3 +198,28 @@ def test_wrong_held_value_missed_by_statistical_interval_held_by_consider(four_r
     assert "held" in doc["parameters"]["A_CO"]["intervals"]
     assert "consider covariance" in doc["fit"]["intervals"]["methods"][result.interval_method]
     assert "## Held parameters" in result.report()
+
+
+@pytest.mark.slow
+def test_cli_fit_with_tolerances_writes_them_beside_the_other_intervals(four_runs, fd_truth,
+                                                                        tmp_path):  # fmt: skip
+    from fdident.bands import read_uncertainty
+    from fdident.parameters import load_parameters, save_parameters
+    from fdident.rig import write_measurements
+
+    data = tmp_path / "data"
+    write_measurements(four_runs, data, "# Synthetic (fdident synth)\n", {"synthetic": True})
+    start = tmp_path / "start.yaml"
+    save_parameters(off_start(fd_truth.replace(k_a=fd_truth["k_a"] / 1.5), FREE), start)
+    config = tmp_path / "fit.yaml"
+    config.write_text("held_tolerance: {k_a: 0.4}\nheld_sensitivity: [A_a]\n", encoding="utf-8")
+    out = tmp_path / "fit"
+    code = main(["fit", str(data), "--params", str(start), "--free", ",".join(FREE), "--config",
+                 str(config), "--out", str(out), "--no-heatmap", "--quiet"])  # fmt: skip
+    assert code == 0
+    fitted = out / "fitted.yaml"
+    load_parameters(fitted)  # still a valid parameter file
+    report = (out / "fit_report.md").read_text(encoding="utf-8")
+    assert "## Held parameters" in report and "| A_a |" in report and "| k_a |" in report
+    uncertainty, _ = read_uncertainty(fitted)  # the bands take ci95's covariance, held term in
+    assert uncertainty is not None and uncertainty.method.endswith("+held")
