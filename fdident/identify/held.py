@@ -51,6 +51,7 @@ Z95 = 1.959963984540054  # normal 97.5 % quantile: a tolerance is a known, not e
 HELD = "held"  # the interval method of the held term alone
 SUFFIX = "+held"  # a statistical or model-form interval with the held term added
 ALL = "all"  # held_sensitivity: every held parameter the model uses (and is not zero)
+NEGLIGIBLE = 1e-9  # an elasticity below this is rounding (the parameter does not enter there)
 
 DESCRIPTION = (
     "the held parameters' tolerances alone (consider covariance, Schmidt): S·diag(σ_h²)·Sᵀ "
@@ -259,6 +260,7 @@ class HeldTerm:
             unit = SPECS[name].file_unit
             cells = [
                 "n/a" if not np.isfinite(table[i, j])
+                else "0" if abs(self.sensitivity[i, j]) < NEGLIGIBLE
                 else f"{table[i, j]:+.3g} ({self.sensitivity[i, j]:+.3g})"
                 for i in range(len(self.free))
             ]  # fmt: skip
@@ -344,7 +346,7 @@ def held_term(problem, w, analysis, held, tolerance, base_method, se_theta) -> H
         term.notes.append(
             f"tolerances above 20 % ({', '.join(large)}): the fitted values may move "
             "nonlinearly with the held ones; the interval is a linearisation "
-            "(benchmarks/results/held.md measures how far it holds)"
+            "(benchmarks/bench_held.py measures how far it holds: README 'Uncertainty')"
         )
     return term
 

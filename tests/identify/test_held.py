@@ -141,18 +141,24 @@ def four_runs(fd_truth):
     return traces
 
 
+@pytest.mark.slow
 def test_damper_sensitivity_matches_refits_with_the_held_value_moved(four_runs, fd_truth):
     """S from the sample map's sensitivities against central differences of refits from the
     optimum with k_a and p_max moved by ±2 % (the same data)."""
     free = ["A_CO", "A_FDmax", "g_PVR"]
-    settings = FitSettings(held_sensitivity=["k_a", "p_max"])
+    settings = FitSettings(held_sensitivity=["k_a", "p_max", "c_CO", "c_FD"])
     result = fit(four_runs, off_start(fd_truth, free), free, settings)
     assert result.success and result.final_cost < result.initial_cost
     term = result.held
-    assert term.held == ["k_a", "p_max"]
+    assert term.held == ["k_a", "p_max", "c_CO", "c_FD"]
     assert not result.interval_method.endswith("+held")  # no tolerance: ci95 unchanged
+    # Only the products c_CO·A_CO and c_FD·A_FDmax enter the flows (Eqs. 18 and 12):
+    # the fit answers a held discharge coefficient 1 % off by the area 1 % the other way.
+    s = dict(zip(term.held, term.sensitivity.T, strict=True))
+    assert s["c_CO"] == pytest.approx([-1.0, 0.0, 0.0], abs=1e-6)
+    assert s["c_FD"] == pytest.approx([0.0, -1.0, 0.0], abs=1e-6)
     step = math.log(1.02)
-    for j, name in enumerate(term.held):
+    for j, name in enumerate(term.held[:2]):
         moves = []
         for sign in (1, -1):
             start = result.parameters.replace(**{name: fd_truth[name] * math.exp(sign * step)})
