@@ -141,7 +141,6 @@ def four_runs(fd_truth):
     return traces
 
 
-@pytest.mark.slow
 def test_damper_sensitivity_matches_refits_with_the_held_value_moved(four_runs, fd_truth):
     """S from the sample map's sensitivities against central differences of refits from the
     optimum with k_a and p_max moved by ±2 % (the same data)."""
@@ -206,7 +205,6 @@ def test_wrong_held_value_missed_by_statistical_interval_held_by_consider(four_r
     assert "## Held parameters" in result.report()
 
 
-@pytest.mark.slow
 def test_cli_fit_with_tolerances_writes_them_beside_the_other_intervals(four_runs, fd_truth,
                                                                         tmp_path):  # fmt: skip
     from fdident.bands import read_uncertainty
