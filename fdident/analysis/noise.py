@@ -24,6 +24,7 @@ Pure functions on arrays and :class:`fdident.rig.Run`; SI units.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -84,11 +85,18 @@ def trimmed_sigma(values: np.ndarray, cut: float = TRIM) -> tuple[float, int]:
     if scale == 0:
         return 0.0, int(values.size)
     kept = values[np.abs(values - centre) <= cut * scale]
-    from scipy.stats import norm
+    return float(np.sqrt(np.mean((kept - centre) ** 2) / truncated_variance(cut))), int(kept.size)
 
-    # variance of a unit Gaussian truncated to +-cut
-    truncated = 1.0 - 2.0 * cut * norm.pdf(cut) / (2.0 * norm.cdf(cut) - 1.0)
-    return float(np.sqrt(np.mean((kept - centre) ** 2) / truncated)), int(kept.size)
+
+def truncated_variance(cut: float) -> float:
+    """Variance of a unit Gaussian truncated to ±``cut``: 1 − 2c·φ(c) / (2Φ(c) − 1), with
+    φ(c) = exp(−c²/2)/√(2π) and 2Φ(c) − 1 = erf(c/√2) (``scipy.stats.norm``'s ``pdf`` and
+    ``cdf`` without importing ``scipy.stats``, 0.4 s of a command's start): the same number
+    at the default cut :data:`TRIM`, within 1e-15 of SciPy's for any cut >= 1 (below it,
+    SciPy's 2Φ − 1 loses digits to cancellation that erf does not)."""
+    cut = float(cut)
+    density = math.exp(-(cut**2) / 2.0) / math.sqrt(2 * math.pi)
+    return 1.0 - 2.0 * cut * density / math.erf(cut / math.sqrt(2.0))
 
 
 def _estimate(residuals: np.ndarray, method: str) -> NoiseEstimate:

@@ -562,7 +562,7 @@ def _periodic_lowpass(time, x, frequency, cutoff, basis: _HarmonicBasis | None =
                       trend_fit=None) -> np.ndarray:  # fmt: skip
     """:func:`periodic_lowpass`; ``trend_fit``: the fit of :func:`_line_candidates` of these
     same samples (used on a uniform grid, where it is this fit)."""
-    from scipy.signal import butter, sosfiltfilt
+    from fdident.rig.butterworth import butter_lowpass, sosfiltfilt
 
     grid, xu = _uniform(time, x)
     rate = (grid.size - 1) / (grid[-1] - grid[0])
@@ -588,7 +588,7 @@ def _periodic_lowpass(time, x, frequency, cutoff, basis: _HarmonicBasis | None =
         wrapped = np.mod(outside, span)
         extension = np.interp(wrapped, tau, periodic)
         extended = np.concatenate([extension[:pad], periodic, extension[pad:]])
-        sos = butter(4, cutoff, btype="low", fs=rate, output="sos")
+        sos = butter_lowpass(4, cutoff, rate)
         filtered = sosfiltfilt(sos, extended, padtype=None)[pad : pad + grid.size]
     smooth = filtered + trend
     if grid is time:
@@ -604,11 +604,11 @@ def _fixed_lowpass(time: np.ndarray, x: np.ndarray, cutoff: float) -> np.ndarray
     cutoff periods; 0 returns ``x``)."""
     if not cutoff:
         return x
-    from scipy.signal import butter, sosfiltfilt
+    from fdident.rig.butterworth import butter_lowpass, sosfiltfilt
 
     rate = 1.0 / float(np.median(np.diff(time)))
     cutoff = min(float(cutoff), MAX_CUTOFF_RATE * rate)
-    sos = butter(4, cutoff, btype="low", fs=rate, output="sos")
+    sos = butter_lowpass(4, cutoff, rate)
     padlen = min(x.size - 1, int(10 * rate / cutoff))
     return sosfiltfilt(sos, x, padtype="odd", padlen=padlen) if x.size > 27 else x
 

@@ -2,7 +2,8 @@
 peak velocity, decimation.
 
 Pure functions on numpy arrays (SI units). ``scipy.signal`` (which imports ``scipy.stats``,
-0.5-1 s) is imported inside the two functions that filter, not with the module.
+0.5-1 s) is imported only inside the Savitzky-Golay derivative, not with the module; the
+decimation filters with :mod:`fdident.rig.butterworth` (SciPy's numbers without it).
 """
 
 from __future__ import annotations
@@ -339,9 +340,9 @@ def decimate_run(run, factor: int):
     filter's 0.05 dB ripple would scale the force by 1 %). ``factor`` 1 returns ``run``."""
     if factor <= 1:
         return run
-    from scipy.signal import butter, sosfiltfilt
+    from fdident.rig.butterworth import butter_lowpass, sosfiltfilt
 
-    sos = butter(8, 0.8 / factor, output="sos")
+    sos = butter_lowpass(8, 0.8 / factor, 2.0)  # scipy.signal.butter(8, 0.8 / factor, output="sos")
     channels = {
         name: sosfiltfilt(sos, np.asarray(getattr(run, name)), padtype="odd")[::factor]
         for name in ("displacement", "velocity", "force")

@@ -78,3 +78,25 @@ def test_methods_and_white_noise_on_a_sine():
     assert high.sigma == pytest.approx(5.0, rel=0.08)
     with pytest.raises(ValueError, match="method"):
         estimate_noise(run, method="fft")
+
+
+def test_the_truncated_variance_is_scipys():
+    """The tail correction of trimmed_sigma without scipy.stats: SciPy's number at the
+    default cut, within 1e-15 for cuts from 1 to 9, and a variance that a truncation
+    lowers (0 < v <= 1, rising towards 1 with the cut)."""
+    from scipy.stats import norm
+
+    from fdident.analysis.noise import TRIM, truncated_variance
+
+    def scipys(cut):
+        return 1.0 - 2.0 * cut * norm.pdf(cut) / (2.0 * norm.cdf(cut) - 1.0)
+
+    assert truncated_variance(TRIM) == scipys(TRIM)
+    cuts = np.linspace(1.0, 9.0, 400)
+    ours = np.array([truncated_variance(c) for c in cuts])
+    np.testing.assert_allclose(ours, [scipys(c) for c in cuts], rtol=1e-15, atol=0)
+    assert np.all((ours > 0) & (ours <= 1)) and np.all(np.diff(ours) >= 0) and ours[0] < 0.3
+    # a sample truncated at the cut has that variance (to its sampling error)
+    draws = np.random.default_rng(2).normal(size=2_000_000)
+    kept = draws[np.abs(draws) <= 1.5]
+    assert np.var(kept) == pytest.approx(truncated_variance(1.5), rel=3e-3)
