@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, replace
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -202,8 +203,7 @@ class PeriodicReading:
         self.count = harmonic_count(per_period, harmonics)
         self.start = float(t[0])
         self.basis = harmonic_basis(2 * np.pi * frequency * (t - t[0]), self.count)
-        self.phase = np.linspace(0.0, 2 * np.pi, int(16 * np.ceil(per_period)), endpoint=False)
-        self.phase_basis = harmonic_basis(self.phase, self.count)
+        self.phase, self.phase_basis = _phase_basis(int(16 * np.ceil(per_period)), self.count)
         self._gram = False  # the basis' scaled Gram matrix, formed on first use
 
     def reads(self, time: np.ndarray, frequency: float,
@@ -230,6 +230,18 @@ class PeriodicReading:
         return rebound, compression
 
 
+@lru_cache(maxsize=32)
+def _phase_basis(points: int, harmonics: int) -> tuple[np.ndarray, np.ndarray]:
+    """The output phases of a :class:`PeriodicReading` (``points`` on 0..2 pi) and their
+    :func:`harmonic_basis`, read-only: the runs of one plan frequency share them (the same
+    arrays as computing them for each)."""
+    phase = np.linspace(0.0, 2 * np.pi, points, endpoint=False)
+    basis = harmonic_basis(phase, harmonics)
+    phase.setflags(write=False)
+    basis.setflags(write=False)
+    return phase, basis
+
+
 def phase_average(
     time: np.ndarray, force: np.ndarray, frequency: float, harmonics: int = PEAK_HARMONICS
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -250,7 +262,7 @@ def phase_average(
         fitted force there [N].
     """
     reading = PeriodicReading(time, frequency, harmonics)
-    return reading.phase, reading.phase_basis @ reading.coefficients(force)
+    return reading.phase.copy(), reading.phase_basis @ reading.coefficients(force)
 
 
 def robust_peak_forces(

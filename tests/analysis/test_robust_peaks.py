@@ -237,3 +237,23 @@ def test_a_run_read_once_for_its_peaks_and_its_noise_floor_gives_the_same_number
     assert shared.reads(run.time, frequency)
     # the wrong reading would have given other peaks: using it would show
     assert wrong.peaks(run.force, 3.0) != (own.measured_rebound, own.measured_compression)
+
+
+def test_readings_of_one_plan_frequency_share_their_output_phases():
+    """Two runs at nearly the same frequency (the cycles their displacements show differ by
+    0.1 %) share the output phases and their basis: the same arrays, read-only, and the same
+    numbers as the harmonic basis computed anew."""
+    from fdident.analysis.metrics import PeriodicReading, harmonic_basis
+
+    time = np.arange(2001) / 1000.0
+    first, second = PeriodicReading(time, 3.0), PeriodicReading(time, 3.003)
+    assert first.phase_basis is second.phase_basis and first.phase is second.phase
+    assert not first.phase_basis.flags.writeable and not first.phase.flags.writeable
+    points = int(16 * np.ceil(1000.0 / 3.0))
+    phase = np.linspace(0.0, 2 * np.pi, points, endpoint=False)
+    np.testing.assert_array_equal(first.phase, phase)
+    np.testing.assert_array_equal(first.phase_basis,
+                                  harmonic_basis(phase, harmonic_count(1000.0 / 3.0)))  # fmt: skip
+    phase_out, _ = phase_average(time, np.sin(6 * np.pi * time), 3.0)
+    phase_out[0] = 1.0  # the caller's own copy
+    assert first.phase[0] == 0.0
