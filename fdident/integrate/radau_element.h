@@ -32,7 +32,8 @@
  *                       element's guess, held for the elements after while Newton contracts
  *                       at least THETA_KEEP-fold per step; its factors (transformed_factor:
  *                       one real and one complex NX system) kept while h is unchanged. Where
- *                       it fails, again with (A, B) taken now, then refreshing_newton;
+ *                       it fails, again with (A, B) taken now, then (retry_unsolved) not
+ *                       converged, for the driver to retry shorter, or refreshing_newton;
  *   refreshing_newton   Newton steps that refresh dG/dX only when max|G| falls by less than
  *                       REFRESH per step (MAX_STEPS), then solve_element from the guess.
  *
@@ -114,6 +115,8 @@ typedef struct {
   int p1[NX], p2[NX], e_valid;
   double h_e;
   long long transformed, fallbacks; /* transformed Newton steps; elements it left */
+  int retry_unsolved; /* transformed_solve: an element it does not solve returns INFINITY
+                         (the driver retries it shorter) instead of refreshing_newton's root */
 #endif
 } Element;
 
@@ -466,10 +469,11 @@ static inline double transformed_newton(Element *el, double *X, const double *y,
 /* The element from x_in over h, stages in X (a guess on entry), RADAU5's way: the transformed
  * Newton with the A, B held from an earlier element while that converged fast (no step
  * shrank the residual less than THETA_KEEP-fold), its factors kept while h is unchanged; if
- * it does not converge, again with A, B taken at this guess (j_fresh), and if that fails
- * too, refreshing_newton (full Newton, dG/dX refreshed only where it contracts slowly, then
- * solve_element) from the same guess. Every path meets the same residual test. Returns the
- * norm at X. */
+ * it does not converge, again with A, B taken at this guess (j_fresh). If that fails too:
+ * with retry_unsolved set, INFINITY (not converged; X is the guess again), as RADAU5 does,
+ * for the driver to retry a shorter element; else refreshing_newton (full Newton, dG/dX
+ * refreshed only where it contracts slowly, then solve_element) from the same guess. Every
+ * path meets the same residual test. Returns the norm at X. */
 static inline double transformed_solve(Element *el, double *X, const double *xin, double h) {
   double guess[NS], rate = 0.0;
   memcpy(guess, X, sizeof guess);
@@ -489,6 +493,7 @@ static inline double transformed_solve(Element *el, double *X, const double *xin
   ++el->fallbacks;
   el->j_keep = 0;
   memcpy(X, guess, sizeof guess);
+  if (el->retry_unsolved) return INFINITY;
   return refreshing_newton(el, X, xin, h);
 }
 

@@ -21,7 +21,7 @@ from fdident.units import to_si
 TYRE_LAWS = ("linear", "unilateral")
 SOLVER_METHODS = ("radau", "cvodes")
 #: Default ``radau_tolerance`` per number of stages (SolverSettings.element_tolerance).
-RADAU_TOLERANCES = {2: 2.5e-5, 3: 1e-4}
+RADAU_TOLERANCES = {2: 2.5e-5, 3: 6e-5}
 
 
 def _check_positive(settings, section: str) -> None:
@@ -115,8 +115,10 @@ class SolverSettings:
         the default): :data:`RADAU_TOLERANCES` of ``radau_stages`` (:attr:`element_tolerance`),
         each the loosest on the accuracy ladder of ``benchmarks/bench_qcm.py`` whose largest
         metric and reduction errors over its 18 cases (against CVODES at 1e-10/1e-12) stay
-        within those of CVODES at 1e-6/1e-8 (2.5e-4, 0.048 %-points): 1e-4 with 3 stages
-        (5.3e-5; 1.5e-4 gives 4.8e-4), 2.5e-5 with 2 (1.6e-4; 3e-5 gave 2.5e-4).
+        within those of CVODES at 1e-6/1e-8 (2.5e-4, 0.048 %-points) and, with 3 stages,
+        within the 5.2e-5 of the code before elements the transformed Newton does not solve
+        were retried shorter: 6e-5 with 3 stages (1.8e-5; 5e-5 gives 3.0e-5, 7e-5 and 8e-5
+        6.1e-5, 1e-4 7.2e-5), 2.5e-5 with 2 (1.6e-4; 3e-5 gave 2.5e-4).
     max_step
         Longest Radau element [s].
     radau_stages

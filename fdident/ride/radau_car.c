@@ -156,6 +156,11 @@ FDIDENT_EXPORT int car_radau(int n_samples, double dt, double max_step, double r
       wk->tau0 = tau;
       for (int i = 0; i < NX; ++i) wk->el.weight[i] = 1.0 / (atol + rtol * fabs(y[i]));
       predict_stages(X, y, inc, step, h_last);
+#if NSTAGES == 3
+      /* An element the transformed Newton does not solve is retried a quarter as long
+       * (step_rejected), as RADAU5 does; only at the shortest length full Newton. */
+      wk->el.retry_unsolved = step > h_min;
+#endif
       double r = car_element(wk, X, y, step);
       double err = r <= NEWTON_FRACTION ? error_norm(wk, X, y, step, retried) : INFINITY;
       if (!(err <= 1.0) && step > h_min) { /* too long (or not converged): shorten, retry */

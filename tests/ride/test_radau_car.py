@@ -61,6 +61,22 @@ def test_radau_is_as_accurate_as_cvodes_at_its_default_tolerances(tab1, fd_model
         assert ours <= 1.2 * theirs
 
 
+def test_elements_the_transformed_newton_does_not_solve_are_retried_shorter(tab1, fd_model):
+    """With 3 stages an element whose transformed Newton fails (held and fresh matrices) is
+    rejected and retried a quarter as long, as RADAU5 does: on E-F at 20 m/s (the stops
+    engage) some are, none reaches full Newton, and the run stays within CVODES's error."""
+    profile = synthesize_profile("E-F", 20.0, 3)
+    car = QuarterCar(fd_model, QuarterCarConfig(solver=SolverSettings()))
+    result = car.drive(profile, 20.0, 20.0, 1000.0, tab1)
+    stats = car.stepper().stats
+    assert stats["transformed_fallbacks"] > 0
+    assert stats["rejected_elements"] >= stats["transformed_fallbacks"]
+    assert stats["newton_iterations"] == 0  # no element left to refreshing_newton
+    reference = QuarterCar(fd_model, QuarterCarConfig(solver=CVODES_TIGHT))
+    expected = reference.drive(profile, 20.0, 20.0, 1000.0, tab1).damper_force
+    assert np.max(np.abs(result.damper_force - expected)) < 2.0  # [N]
+
+
 def test_conservation_form_is_the_cvodes_ode(tab1, fd_model):
     car = QuarterCar(fd_model)
     rng = np.random.default_rng(0)
@@ -119,7 +135,7 @@ def test_the_default_element_tolerance_follows_the_stages():
     """Unset, radau_tolerance is the ladder's choice for the stage count (RADAU_TOLERANCES);
     set, it is used as given, with either stage count."""
     assert SolverSettings().radau_stages == 3
-    assert SolverSettings().element_tolerance == RADAU_TOLERANCES[3] == 1e-4
+    assert SolverSettings().element_tolerance == RADAU_TOLERANCES[3] == 6e-5
     assert SolverSettings(radau_stages=2).element_tolerance == RADAU_TOLERANCES[2] == 2.5e-5
     for stages in (2, 3):
         solver = SolverSettings(radau_stages=stages, radau_tolerance=3e-5)
