@@ -29,6 +29,7 @@ did not converge reports its residual, and :class:`fdident.simulate.Simulator` r
 from __future__ import annotations
 
 import ctypes
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from importlib.resources import files
@@ -182,6 +183,7 @@ class SineRuns:
     cycles: np.ndarray  # (n,) cycles simulated
     change: np.ndarray  # (n,) peak change over the last cycle [N]
     residual: np.ndarray  # (n,) largest element residual [MPa, cm³]
+    outputs: list | None = None  # per run, the outputs on the last cycle's grid, if asked
 
 
 class SineMap(_Compiled):
@@ -198,7 +200,7 @@ class SineMap(_Compiled):
 
     def run(self, amplitudes, frequencies, x0: np.ndarray, p, points: int, max_cycles: int,
             steady_tolerance: float, rtol: float = 1e-6, atol: float = 1e-8,
-            max_element: float = 1.0) -> SineRuns:  # fmt: skip
+            max_element: float = 1.0, outputs: bool = False) -> SineRuns:  # fmt: skip
         """Simulate sine tests from ``x0`` (n_states, n) until their peaks settle.
 
         Parameters
@@ -217,6 +219,13 @@ class SineMap(_Compiled):
         rtol, atol, max_element
             3 stages: error allowed per element, relative and absolute [MPa, cm³], and the
             longest element [cycles] (2 stages: not used).
+        outputs
+            Also the model's outputs (:meth:`outputs`) on each run's last cycle, at
+            x = a·sin 2πτ, v = 2πf·a·cos 2πτ, τ = i / points, computed on the run's thread.
+
+        The runs are handed to the threads one at a time, in order, each to the first thread
+        free (the cycles to steady state differ from run to run); every run is simulated
+        alone from its own start, so the results do not depend on the thread count.
         """
         amp = np.ascontiguousarray(amplitudes, dtype=float).ravel()
         freq = np.ascontiguousarray(frequencies, dtype=float).ravel()
@@ -226,33 +235,45 @@ class SineMap(_Compiled):
         states = np.empty((n, points + 1, self.n_x))
         cycles = np.zeros(n, dtype=np.intc)
         change, residual = np.empty(n), np.empty(n)
-        # Interleaved shares: neighbouring runs of a plan cost alike.
-        shares = [np.arange(i, n, self.threads) for i in range(min(self.threads, n))]
-        stats = [np.zeros(len(_STATS), dtype=np.int64) for _ in shares]
+        threads = min(self.threads, n)
+        stats = [np.zeros(len(_STATS), dtype=np.int64) for _ in range(threads)]
+        results = [None] * n if outputs else None
+        tau = np.arange(points + 1) / points
+        pending = iter(range(n))
+        lock = threading.Lock()
 
-        def share(i):
-            idx = shares[i]
-            out = np.empty((idx.size, points + 1, self.n_x))
-            c = np.zeros(idx.size, dtype=np.intc)
-            d, r = np.empty(idx.size), np.empty(idx.size)
-            a, f, x = (np.ascontiguousarray(v[idx]) for v in (amp, freq, x0))
-            status = self._lib.sine_runs(
-                ctypes.c_int(idx.size), _pointer(a), _pointer(f), _pointer(x), _pointer(p),
-                ctypes.c_int(points), ctypes.c_int(max_cycles),
-                ctypes.c_double(steady_tolerance), ctypes.c_double(rtol), ctypes.c_double(atol),
-                ctypes.c_double(max_element),
-                _pointer(out), c.ctypes.data_as(_INT_P),
-                _pointer(d), _pointer(r), stats[i].ctypes.data_as(_LONG_P),
-            )  # fmt: skip
-            if status != 0:
-                raise MemoryError("the sine simulation could not allocate its work space")
-            states[idx], cycles[idx], change[idx], residual[idx] = out, c, d, r
+        def worker(i):
+            out = np.empty((points + 1, self.n_x))
+            c = np.zeros(1, dtype=np.intc)
+            d, r = np.empty(1), np.empty(1)
+            while True:
+                with lock:
+                    k = next(pending, None)
+                if k is None:
+                    return
+                a, f, x = amp[k : k + 1], freq[k : k + 1], x0[k]
+                status = self._lib.sine_runs(
+                    ctypes.c_int(1), _pointer(a), _pointer(f), _pointer(x), _pointer(p),
+                    ctypes.c_int(points), ctypes.c_int(max_cycles),
+                    ctypes.c_double(steady_tolerance), ctypes.c_double(rtol),
+                    ctypes.c_double(atol), ctypes.c_double(max_element),
+                    _pointer(out), c.ctypes.data_as(_INT_P),
+                    _pointer(d), _pointer(r), stats[i].ctypes.data_as(_LONG_P),
+                )  # fmt: skip
+                if status != 0:
+                    raise MemoryError("the sine simulation could not allocate its work space")
+                states[k], cycles[k], change[k], residual[k] = out, c[0], d[0], r[0]
+                if outputs:
+                    phase = 2.0 * np.pi * tau
+                    x_grid = amp[k] * np.sin(phase)
+                    v_grid = 2.0 * np.pi * freq[k] * amp[k] * np.cos(phase)
+                    results[k] = self.outputs(out.T, x_grid, v_grid, p)
 
-        if len(shares) > 1:
-            with ThreadPoolExecutor(len(shares)) as pool:
-                list(pool.map(share, range(len(shares))))
-        elif shares:
-            share(0)
+        if threads > 1:
+            with ThreadPoolExecutor(threads) as pool:
+                list(pool.map(worker, range(threads)))
+        elif threads:
+            worker(0)
         for s in stats:
             self._count(s)
-        return SineRuns(states.transpose(0, 2, 1), cycles.astype(int), change, residual)
+        return SineRuns(states.transpose(0, 2, 1), cycles.astype(int), change, residual, results)

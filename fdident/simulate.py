@@ -376,7 +376,8 @@ class Simulator:
                                  start, p, s.points_per_cycle, s.max_cycles,
                                  s.steady_tolerance, s.sine_tolerance,
                                  0.01 * s.sine_tolerance,
-                                 s.sine_max_element / s.points_per_cycle)  # fmt: skip
+                                 s.sine_max_element / s.points_per_cycle,
+                                 outputs=True)  # fmt: skip
         results = []
         for k, run in enumerate(runs):
             if not out.residual[k] <= RADAU_TOLERANCE:
@@ -391,7 +392,7 @@ class Simulator:
                 )
             tau, x, v = self._cycle_grid(run)
             states = out.states[k]
-            y = self._sine_map.outputs(states, x, v, p)
+            y = out.outputs[k]
             time = (out.cycles[k] - 1 + tau) / run.frequency
             results.append(self._result(time, x, v, y, states[:, -1], frequency=run.frequency,
                                         cycles=int(out.cycles[k]), states=states))  # fmt: skip

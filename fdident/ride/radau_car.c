@@ -22,7 +22,7 @@
  * Newton; the residual is measured in the error control's units: an element is converged when
  *   max_i |G_i| / (atol + rtol |y_in,i|) <= NEWTON_FRACTION,
  * so the Newton error is at most NEWTON_FRACTION of the error each element may make (0.03
- * with the 3-stage default rtol 1e-4: |G_i| <= 3e-8 + 3e-6 |y_in,i|, state units m, m/s,
+ * with the 3-stage default rtol 6e-5: |G_i| <= 1.8e-8 + 1.8e-6 |y_in,i|, state units m, m/s,
  * MPa, cm^3). A sample whose element did not converge reports its residual (in those units),
  * and the caller refuses the run. */
 

@@ -20,16 +20,18 @@ Every element is solved by the element solver of all of fdident's Radau integrat
 simplified Newton on I⊗A − h·A_RK⊗B, A = M(y_in)⁻¹·M(Y₃), B = M(y_in)⁻¹·∂F/∂y(Y₃) taken at
 the end of an element's first guess and held for the elements after while Newton contracts
 fast, its LU factors (one real, one complex NX × NX system) kept while the element length
-is unchanged; where that does not converge, again with A and B taken now, then by full
-Newton. With 2 stages, simplified Newton with the factors of the last exact Jacobian, then
-full Newton with a line search, new guesses and sub-elements. Every path ends on the same
+is unchanged; where that does not converge, again with A and B taken now, and if that fails
+too the element is rejected and retried a quarter as long (RADAU5's way); only at the shortest
+element (10⁻⁶ of a sample interval) by full Newton. With 2 stages, simplified Newton with the
+factors of the last exact Jacobian, then full Newton with a line search, new guesses and
+sub-elements. Every path ends on the same
 residual test, in the units of the error control: converged when
 
     max_i |G_i| / (atol + rtol·|y_in,i|) ≤ NEWTON_FRACTION = 0.03,
 
 so the Newton error is at most 3 % of the error each element may make (rtol =
-``SolverSettings.element_tolerance``, atol = rtol/100; at the 3-stage default 1e-4,
-|G_i| ≤ 3e-8 + 3e-6·|y_in,i| in state units). A run in which any element does not converge
+``SolverSettings.element_tolerance``, atol = rtol/100; at the 3-stage default 6e-5,
+|G_i| ≤ 1.8e-8 + 1.8e-6·|y_in,i| in state units). A run in which any element does not converge
 raises :class:`fdident.errors.SimulationError` naming the time (never a silent result).
 
 G, ∂G/∂Y and the car's outputs are CasADi SX functions generated to C and compiled with
