@@ -38,7 +38,13 @@ import casadi as ca
 import numpy as np
 
 from fdident.integrate.build import shared_library
-from fdident.integrate.elements import FAST_POW, generated_c, sample_element, sine_element
+from fdident.integrate.elements import (
+    FAST_POW,
+    generated_c,
+    merged,
+    sample_element,
+    sine_element,
+)
 from fdident.integrate.radau import c_defines, tableau
 from fdident.model.damper import OUTPUT_NAMES, DamperModel
 
@@ -93,7 +99,7 @@ class _Compiled:
                    f"#define NE {int(elements)}\n{c_defines(tableau(stages))}"
                    f"{cls.defines}")  # fmt: skip
         driver = files("fdident").joinpath("compiled.c").read_text()
-        return {f"{cls.name}_element.c": generated_c(cls.name, functions, FAST_POW),
+        return {f"{cls.name}_element.c": generated_c(cls.name, merged(functions), FAST_POW),
                 f"{cls.name}.c": defines + driver}  # fmt: skip
 
     def outputs(self, states: np.ndarray, x: np.ndarray, v: np.ndarray, p) -> dict:

@@ -134,6 +134,18 @@ def sine_element(model, stages: int = 2) -> list[ca.Function]:
     return functions
 
 
+def merged(functions) -> list[ca.Function]:
+    """The SX ``functions`` with their common subexpressions merged (CasADi's ``cse``).
+
+    Expressions built twice (the orifices' sqrt(2/ρ), a stage's gas law in both its storage
+    and its flux) are then evaluated once per call: the same operations on the same values,
+    so the same results to the last bit, in fewer operations (the quarter car's G: 1463 ->
+    1330, its square roots 12 -> 1).
+    """
+    return [ca.Function(f.name(), f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out(),
+                        {"cse": True}) for f in functions]  # fmt: skip
+
+
 def generated_c(name: str, functions, prefix: str = "") -> str:
     """The CasADi-generated C of ``functions`` (one translation unit), after ``prefix``."""
     generator = ca.CodeGenerator(f"{name}.c", {"with_header": False})

@@ -49,7 +49,7 @@ import numpy as np
 
 from fdident.errors import SimulationError
 from fdident.integrate.build import shared_library
-from fdident.integrate.elements import FAST_POW, generated_c
+from fdident.integrate.elements import FAST_POW, generated_c, merged
 from fdident.integrate.radau import (
     RADAU3_ESTIMATE,
     RADAU3_GAMMA0,
@@ -166,7 +166,7 @@ def library_sources(car, stages: int = 2) -> dict[str, str]:
                f"{tableau(stages).c_defines()}"
                f"{transformation_defines() if stages == 3 else ''}")  # fmt: skip
     driver = files("fdident.ride").joinpath("radau_car.c").read_text()
-    element = generated_c("radau_car", element_functions(car, stages), FAST_POW)
+    element = generated_c("radau_car", merged(element_functions(car, stages)), FAST_POW)
     return {"radau_car_element.c": element, "radau_car.c": defines + driver}
 
 
