@@ -5,9 +5,9 @@ Run: ``.venv/bin/python benchmarks/bench_simulate.py`` (about 2–5 minutes).
 
 - fdident: ``Simulator().run_plan`` with default settings (compiled fixed-step Radau IIA, 2
   elements per output point with the analytic sine at the stage times, every element converged
-  to 1e-10, the cycle loop in C, runs shared out on 2 threads; 400 output points per cycle,
-  peaks settle to 0.5 N). The library is compiled once per model and cached; the cold figure
-  loads it from the cache.
+  to 1e-10, the cycle loop in C, runs handed to 2 threads as each is free; 400 output points
+  per cycle, peaks settle to 0.5 N). The library is compiled once per model and cached; the
+  cold figure loads it from the cache.
 - fdident 3 stages: the same with ``SimulationSettings(sine_stages=3)`` (order 5, RADAU5's
   error estimate at ``sine_tolerance``, elements of at most ``sine_max_element`` output
   intervals, dense output), timed and checked in the same run.

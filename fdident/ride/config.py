@@ -124,9 +124,9 @@ class SolverSettings:
     radau_stages
         Stages of the Radau IIA elements: 3 (default, order 5, RADAU5's embedded estimate and
         transformed Newton) or 2 (order 3, an embedded order-2 estimate). At their default
-        tolerances the 3-stage elements are 3x as accurate over the 18 cases of
-        ``benchmarks/bench_qcm.py`` (largest metric error 5.3e-5 against 1.6e-4) in less
-        CPU time (a third as many elements; README, "Performance") [-].
+        tolerances the 3-stage elements are 9x as accurate over the 18 cases of
+        ``benchmarks/bench_qcm.py`` (largest metric error 1.8e-5 against 1.6e-4) in less
+        CPU time (0.65x; 0.39 as many elements; README, "Performance") [-].
     """
 
     relative_tolerance: float = 1e-6
