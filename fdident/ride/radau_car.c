@@ -22,7 +22,7 @@
  * Newton; the residual is measured in the error control's units: an element is converged when
  *   max_i |G_i| / (atol + rtol |y_in,i|) <= NEWTON_FRACTION,
  * so the Newton error is at most NEWTON_FRACTION of the error each element may make (0.03
- * with the 3-stage default rtol 1e-4: |G_i| <= 3e-8 + 3e-6 |y_in,i|, state units m, m/s,
+ * with the 3-stage default rtol 6e-5: |G_i| <= 1.8e-8 + 1.8e-6 |y_in,i|, state units m, m/s,
  * MPa, cm^3). A sample whose element did not converge reports its residual (in those units),
  * and the caller refuses the run. */
 
@@ -156,6 +156,11 @@ FDIDENT_EXPORT int car_radau(int n_samples, double dt, double max_step, double r
       wk->tau0 = tau;
       for (int i = 0; i < NX; ++i) wk->el.weight[i] = 1.0 / (atol + rtol * fabs(y[i]));
       predict_stages(X, y, inc, step, h_last);
+#if NSTAGES == 3
+      /* An element the transformed Newton does not solve is retried a quarter as long
+       * (step_rejected), as RADAU5 does; only at the shortest length full Newton. */
+      wk->el.retry_unsolved = step > h_min;
+#endif
       double r = car_element(wk, X, y, step);
       double err = r <= NEWTON_FRACTION ? error_norm(wk, X, y, step, retried) : INFINITY;
       if (!(err <= 1.0) && step > h_min) { /* too long (or not converged): shorten, retry */
