@@ -168,22 +168,15 @@ class SimulationResult:
 def filter_displacement(time: np.ndarray, x: np.ndarray, cutoff: float | None) -> np.ndarray:
     """Zero-phase low-pass of a measured displacement before it drives the model.
 
-    4th-order Butterworth applied forwards and backwards (``scipy.signal.sosfiltfilt``'s
-    numbers, :mod:`fdident.rig.butterworth`), so no phase lag; the cutoff [Hz] is capped at
-    0.4× the sampling rate. ``None`` or 0 returns
-    ``x`` unchanged. Sensor noise differentiated at the sampling rate would otherwise be a
-    real, large velocity input to the stiff hydraulic model.
+    The input conditioning's fixed cutoff (:func:`fdident.rig.conditioning.fixed_lowpass`):
+    a 4th-order Butterworth applied forwards and backwards, so no phase lag; the cutoff [Hz]
+    is capped at 0.4× the sampling rate. ``None`` or 0 returns ``x`` unchanged. Sensor noise
+    differentiated at the sampling rate would otherwise be a real, large velocity input to the
+    stiff hydraulic model.
     """
-    if not cutoff:
-        return x
-    from fdident.rig.butterworth import butter_lowpass, sosfiltfilt
+    from fdident.rig.conditioning import fixed_lowpass
 
-    rate = 1.0 / float(np.median(np.diff(time)))
-    cutoff = min(float(cutoff), 0.4 * rate)
-    sos = butter_lowpass(4, cutoff, rate)
-    # Odd extension over ten cutoff periods keeps the record's ends free of start-up transients.
-    padlen = min(x.size - 1, int(10 * rate / cutoff))
-    return sosfiltfilt(sos, x, padtype="odd", padlen=padlen) if x.size > 27 else x
+    return fixed_lowpass(time, x, cutoff)
 
 
 def cycle_samples(time: np.ndarray, frequency: float) -> int:

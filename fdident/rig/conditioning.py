@@ -161,7 +161,7 @@ class InputConditioning:
             return signal
         if self.setting == AUTO:
             return periodic_lowpass(time, signal, self.frequency, self.cutoff)
-        return _fixed_lowpass(time, signal, self.cutoff)
+        return fixed_lowpass(time, signal, self.cutoff)
 
     def describe(self) -> str:
         """One line for a report."""
@@ -219,7 +219,7 @@ def _condition(run, setting) -> InputConditioning:
     force = np.asarray(run.force, dtype=float)
     drive = _drive_note(run)
     if setting != AUTO:
-        x_out = _fixed_lowpass(time, x, setting)
+        x_out = fixed_lowpass(time, x, setting)
         rate = 1.0 / float(np.median(np.diff(time)))
         cutoff = min(float(setting), MAX_CUTOFF_RATE * rate) if setting else 0.0
         return InputConditioning(x_out, setting, cutoff, (), float(run.frequency), 0, drive)
@@ -598,10 +598,11 @@ def _periodic_lowpass(time, x, frequency, cutoff, basis: _HarmonicBasis | None =
     return CubicSpline(grid, smooth)(time)
 
 
-def _fixed_lowpass(time: np.ndarray, x: np.ndarray, cutoff: float) -> np.ndarray:
-    """The fixed cutoff: exactly :func:`fdident.simulate.filter_displacement` (4th-order
-    Butterworth forwards and backwards, cutoff capped at 0.4 × the rate, odd padding over ten
-    cutoff periods; 0 returns ``x``)."""
+def fixed_lowpass(time: np.ndarray, x: np.ndarray, cutoff: float | None) -> np.ndarray:
+    """The fixed cutoff, also :func:`fdident.simulate.filter_displacement`: 4th-order
+    Butterworth forwards and backwards, cutoff [Hz] capped at 0.4 × the rate, odd padding over
+    ten cutoff periods (the record's ends free of start-up transients); ``None`` or 0 returns
+    ``x``."""
     if not cutoff:
         return x
     from fdident.rig.butterworth import butter_lowpass, sosfiltfilt
