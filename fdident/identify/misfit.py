@@ -230,8 +230,8 @@ def equal_weight(arrays: FitArrays, dof: int) -> EqualWeight | None:
     jac, residual = arrays.jac / w[:, None], arrays.residual / w
     norms = np.linalg.norm(jac, axis=0)
     scale = np.where(norms > 0, norms, 1.0)  # columns equilibrated, as the fit's covariance
-    inverse = np.linalg.pinv(jac / scale, rcond=1e-12) @ np.linalg.pinv(jac / scale, rcond=1e-12).T
-    inverse /= np.outer(scale, scale)
+    pseudo = np.linalg.pinv(jac / scale, rcond=1e-12)  # (J/s)⁺: (JᵀJ)⁺ = s⁻¹(J/s)⁺(J/s)⁺ᵀs⁻¹
+    inverse = (pseudo @ pseudo.T) / np.outer(scale, scale)
     shift = -inverse @ (jac.T @ residual)
     residual = residual + jac @ shift
     stepped = FitArrays(jac, residual, arrays.runs, arrays.phase, np.ones_like(arrays.weights))
