@@ -244,7 +244,8 @@ class SineMap(_Compiled):
         threads = min(self.threads, n)
         stats = [np.zeros(len(_STATS), dtype=np.int64) for _ in range(threads)]
         results = [None] * n if outputs else None
-        tau = np.arange(points + 1) / points
+        phase = 2.0 * np.pi * (np.arange(points + 1) / points)  # last cycle's grid, τ = i / points
+        sin_phase, cos_phase = np.sin(phase), np.cos(phase)
         pending = iter(range(n))
         lock = threading.Lock()
 
@@ -270,9 +271,8 @@ class SineMap(_Compiled):
                     raise MemoryError("the sine simulation could not allocate its work space")
                 states[k], cycles[k], change[k], residual[k] = out, c[0], d[0], r[0]
                 if outputs:
-                    phase = 2.0 * np.pi * tau
-                    x_grid = amp[k] * np.sin(phase)
-                    v_grid = 2.0 * np.pi * freq[k] * amp[k] * np.cos(phase)
+                    x_grid = amp[k] * sin_phase
+                    v_grid = 2.0 * np.pi * freq[k] * amp[k] * cos_phase
                     results[k] = self.outputs(out.T, x_grid, v_grid, p)
 
         if threads > 1:
