@@ -61,13 +61,6 @@ DESCRIPTION = (
 )
 
 
-def describe(method: str, base: str) -> str:
-    """The fitted.yaml / report text of ``METHOD+held``, from the text of ``METHOD``."""
-    return (f"{base}; plus the held parameters' tolerances (consider covariance): Cov + "
-            "(z/t)²·S·diag(σ_h²)·Sᵀ, i.e. the half-widths added in quadrature, "
-            "√((t·se)² + (1.96·se_held)²)")  # fmt: skip
-
-
 def describe_method(method: str) -> str:
     """The text of an interval method: :data:`fdident.identify.uncertainty.METHODS`, or the
     held term (``held`` alone, ``METHOD+held`` added to a method)."""
@@ -78,7 +71,9 @@ def describe_method(method: str) -> str:
     if method == HELD:
         return DESCRIPTION
     if method.endswith(SUFFIX):
-        return describe(method, describe_method(method[: -len(SUFFIX)]))
+        return (f"{describe_method(method[: -len(SUFFIX)])}; plus the held parameters' "
+                "tolerances (consider covariance): Cov + (z/t)²·S·diag(σ_h²)·Sᵀ, i.e. the "
+                "half-widths added in quadrature, √((t·se)² + (1.96·se_held)²)")  # fmt: skip
     return method
 
 
@@ -107,11 +102,7 @@ def check_settings(tolerance, sensitivity, file=None) -> tuple[dict[str, float],
         out[name] = float(value)
     if sensitivity is None:
         sensitivity = []
-    if isinstance(sensitivity, str):
-        if sensitivity != ALL:
-            raise ConfigError(f"{SENSITIVITY_KEY} must be a list of parameter names or "
-                              f"{ALL!r}, got {sensitivity!r}", file=file,
-                              location=f"key '{SENSITIVITY_KEY}'")  # fmt: skip
+    if sensitivity == ALL:
         return out, sensitivity
     if not isinstance(sensitivity, list | tuple):
         raise ConfigError(f"{SENSITIVITY_KEY} must be a list of parameter names or {ALL!r}, "
