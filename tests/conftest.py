@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+import os
 
-import pytest
+# numpy as the commands run it (fdident.cli.BLAS_THREADS, set before numpy loads): one
+# OpenBLAS thread, so that a test's process runs one thread as a command's does (the
+# heatmap report forks its side workers only from such a process, fdident.analysis.workers).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from fdident.parameters import ParameterSet, load_parameters
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+from fdident.parameters import ParameterSet, load_parameters  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"

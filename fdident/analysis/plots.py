@@ -20,20 +20,52 @@ SIZE = (10.0, 5.0)
 DPI = 100
 
 
-def new_figure(size: tuple[float, float], dpi: int):
-    """A matplotlib Figure on its own Agg canvas (no pyplot, no backend switch) [in, 1/in]."""
+def new_figure(size: tuple[float, float], dpi: int, layout: str | None = "constrained"):
+    """A matplotlib Figure on its own Agg canvas (no pyplot, no backend switch) [in, 1/in].
+
+    ``layout=None``: no layout engine; the caller places the axes (:func:`fixed_margins`).
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    figure = Figure(figsize=size, dpi=dpi, layout="constrained")
+    figure = Figure(figsize=size, dpi=dpi, layout=layout)
     FigureCanvasAgg(figure)
     return figure
 
 
-def save_figure(figure, path: str | Path) -> Path:
-    """Write ``figure`` as PNG at its own resolution, creating the folder; return the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+def fixed_margins(
+    figure,
+    *,
+    left: float = 0.0,
+    right: float = 0.0,
+    top: float = 0.0,
+    bottom: float = 0.0,
+    between: float = 0.0,
+) -> None:
+    """Place the figure's subplots with margins given in points (1/72 in) around the axes
+    frames, and ``between`` points between neighbouring axes: what constrained layout
+    measures from the labels on every draw (a third to a half of a figure's drawing time),
+    sized here once from what the labels hold (:func:`label_points`)."""
+    width, height = (72.0 * s for s in figure.get_size_inches())
+    inner = max(width - left - right, 1.0)
+    columns = max(len(figure.axes), 1)
+    frame = (inner - between * (columns - 1)) / columns
+    figure.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height,
+                           top=1 - top / height, wspace=between / max(frame, 1.0))  # fmt: skip
+
+
+def label_points(texts, fontsize: float = 10.0) -> float:
+    """A generous width [pt] of the widest of ``texts`` in matplotlib's default sans-serif
+    font (DejaVu Sans: digits, minus and the decimal point at most 0.64 em wide)."""
+    return 0.68 * fontsize * max((len(t) for t in texts), default=1)
+
+
+def save_figure(figure, path):
+    """Write ``figure`` as PNG at its own resolution, creating the folder; return the path.
+    ``path`` may also be a binary file object (e.g. ``io.BytesIO``): the same bytes go to it."""
+    if not hasattr(path, "write"):
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
     # What savefig writes for a PNG at the figure's dpi, drawn once: savefig draws a figure
     # with a layout engine twice (once to lay it out, once to render it).
     from matplotlib.image import imsave
@@ -75,7 +107,7 @@ def plot_error_heatmap(
     """
     inner = table.drop(index="Avg", columns="Avg", errors="ignore")
     values = inner.to_numpy(dtype=float)
-    figure = new_figure(size, dpi)
+    figure = new_figure(size, dpi, layout=None)
     axes = figure.add_subplot()
     finite = values[np.isfinite(values)]
     upper = float(finite.max()) if finite.size else 1.0
@@ -95,13 +127,16 @@ def plot_error_heatmap(
                 color="black" if dark else "white",
                 in_layout=False,  # inside its cell: the layout need not measure it
             )
+    rows = [f"{v:g}" for v in inner.index]
     axes.set_xticks(range(values.shape[1]), [f"{f:g}" for f in inner.columns])
-    axes.set_yticks(range(values.shape[0]), [f"{v:g}" for v in inner.index])
+    axes.set_yticks(range(values.shape[0]), rows)
     axes.set_xlabel("frequency f [Hz]")
     axes.set_ylabel("peak velocity v [m/s]")
     overall = table.loc["Avg", "Avg"] if "Avg" in table.index and "Avg" in table.columns else None
     axes.set_title(title if overall is None else f"{title}; mean {float(overall):.1f} %")
-    colour_bar = figure.colorbar(image, ax=axes)
+    # the colour bar's ticks: at most a few digits of δ [%] ("0.25", "12.5")
+    fixed_margins(figure, left=30 + label_points(rows), right=62, top=26, bottom=40)
+    colour_bar = figure.colorbar(image, ax=axes, fraction=0.05, pad=0.025)
     colour_bar.set_label("δ [%]")
     return save_figure(figure, path)
 
@@ -139,7 +174,7 @@ def plot_loops(
     band_note
         Which interval the band comes from, or why there is none (printed on the figure).
     """
-    figure = new_figure(size, dpi)
+    figure = new_figure(size, dpi, layout=None)
     velocity_axes, displacement_axes = figure.subplots(1, 2)
     colours = _colours(list(dict.fromkeys([*model, *(measured or {})])))
     measured_style = {"linestyle": "none", "marker": ".", "markersize": 3}
@@ -159,8 +194,13 @@ def plot_loops(
         axes.grid(True, alpha=0.3)
         axes.axhline(0, color="grey", linewidth=0.5)
     velocity_axes.legend(fontsize=7, loc="best")
-    if title or band_note:
-        figure.suptitle("\n".join(t for t in (title, band_note) if t), fontsize=10)
+    heading = "\n".join(t for t in (title, band_note) if t)
+    if heading:
+        figure.suptitle(heading, fontsize=10)
+    # force tick labels of up to six characters ("−12500")
+    force_labels = 30 + label_points(["−12500"])
+    fixed_margins(figure, left=force_labels, right=8, bottom=40, between=force_labels + 16,
+                  top=8 + 12 * heading.count("\n") + (14 if heading else 0))  # fmt: skip
     return save_figure(figure, path)
 
 
@@ -222,7 +262,7 @@ def plot_falloff(
     band_note
         Which interval the band comes from, or why there is none (in the title).
     """
-    figure = new_figure(size, dpi)
+    figure = new_figure(size, dpi, layout=None)
     rebound_axes, compression_axes = figure.subplots(1, 2, sharex=True)
     frames = {"model": model, "measured": measured}
     # Rounded as the groups below are (pandas): Python's round(0.09425, 4) is 0.0943, the
@@ -271,5 +311,10 @@ def plot_falloff(
         axes.set_ylabel("peak force [N]")
         axes.grid(True, alpha=0.3)
     rebound_axes.legend(fontsize=7, loc="best")
-    figure.suptitle(title if not band_note else f"{title}\n{band_note}", fontsize=10)
+    heading = title if not band_note else f"{title}\n{band_note}"
+    figure.suptitle(heading, fontsize=10)
+    # peak force tick labels of up to six characters ("12500"); each axes has its title
+    force_labels = 30 + label_points(["−12500"])
+    fixed_margins(figure, left=force_labels, right=8, bottom=40, between=force_labels + 16,
+                  top=30 + 12 * heading.count("\n") + 14)  # fmt: skip
     return save_figure(figure, path)

@@ -107,6 +107,7 @@ def heatmap_report(
     offsets: Mapping[str, float] | None = None,
     bands: Any = None,
     band_note: str | None = None,
+    workers: int | None = None,
 ) -> Report:
     """Simulate each run through its measured displacement, compare and write the report.
 
@@ -148,8 +149,14 @@ def heatmap_report(
         prediction band.
     band_note
         Why there is no band (drawn on the plots instead), when ``bands`` is None.
+    workers
+        Processes forked for the noise floor and the figures beside the simulations
+        (:mod:`fdident.analysis.workers`; default ``DEFAULT_WORKERS``, 0: all in this
+        process). The files are the same either way; where this process cannot fork (more
+        than one thread, one core, no ``fork``), everything runs here.
     """
     from fdident.analysis.plots import plot_error_heatmap, plot_falloff, plot_loops
+    from fdident.analysis.workers import DEFAULT_WORKERS, SideWorkers, can_fork
 
     out_dir = Path(out_dir)
     loop_runs = list(loop_runs) if loop_runs is not None else default_loop_runs(traces)
@@ -161,61 +168,79 @@ def heatmap_report(
     unknown = sorted(set(offsets) - set(traces.names))
     if unknown:
         raise ConfigError(f"offsets name unknown runs {unknown}", location="offsets")
-    simulations = {run.name: simulate_run(run) for run in traces}
-    comparisons, floor_rows = [], []
-    for run in traces:  # each run read once for its peaks and its noise floor
-        reading = PeriodicReading(run.time, run_frequency(run)) if peaks == "robust" else None
-        offset = offsets.get(run.name, 0.0)
-        comparisons.append(
-            compare_run(run, simulations[run.name], peaks=peaks, offset=offset, reading=reading)
-        )
-        floor_rows.append(_floor_row(run, peaks, reading))
-    errors = comparison_frame(comparisons)
-    note = band_note if bands is None else bands.description
-    band_frame = None
-    if bands is not None:
-        band_frame = bands.peaks.drop(columns="run").add_prefix("simulated_")
-        errors = pd.concat([errors, band_frame], axis=1)
-        band_frame = bands.peaks.drop(columns="run")
-    floor = _floor_table(floor_rows)
-    rebound_table = error_table(errors, "delta_rebound [%]")
-    compression_table = error_table(errors, "delta_compression [%]")
-
-    def peak_frame(kind: str) -> pd.DataFrame:
-        return pd.DataFrame(
-            {
-                "frequency [Hz]": errors["frequency [Hz]"],
-                "peak_velocity [m/s]": errors["peak_velocity [m/s]"],
-                "rebound [N]": errors[f"{kind}_rebound [N]"],
-                "compression [N]": errors[f"{kind}_compression [N]"],
-            }
-        )
-
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
-    try:
-        errors.to_csv(staging / "errors.csv", index=False, float_format="%.6g")
-        for kind, table in (("rebound", rebound_table), ("compression", compression_table)):
-            plot_error_heatmap(
-                table,
-                staging / f"heatmap_{kind}.png",
-                title=f"δ {kind} (Eq. 24, {peaks} peaks; noise floor "
-                f"{floor[f'floor_{kind} [%]'].mean():.2f} %)",
-            )
+    workers = DEFAULT_WORKERS if workers is None else workers
+    # Beside this process (where it can fork): one worker reads the noise floor and then
+    # draws, the other draws; each imports matplotlib while the runs are simulated here.
+    side_by_side = workers > 0 and can_fork()
+    with SideWorkers(
+        workers if side_by_side else 0,
+        first=[(floor_rows, (traces, peaks))] if side_by_side else (),
+    ) as side:
+        # the loop runs first: their loops are drawn while the others are simulated
+        simulations = {name: simulate_run(traces[name]) for name in loop_runs}
         # The last whole cycle as the displacement shows it, not as the plan says.
         model_loops = {_label(traces[n]): loop_cycle(simulations[n], traces[n]) for n in loop_runs}
         measured_loops = {_label(traces[n]): loop_cycle(traces[n], traces[n]) for n in loop_runs}
         loop_bands = None if bands is None else {
             _label(traces[n]): bands.loops[n] for n in loop_runs if n in bands.loops
         }  # fmt: skip
-        plot_loops(staging / "loops.png", model_loops, measured_loops, title="Model vs measurement",
-                   bands=loop_bands, band_note=note)  # fmt: skip
-        plot_falloff(staging / "falloff.png", peak_frame("simulated"), peak_frame("measured"),
-                     band=band_frame, band_note=note)  # fmt: skip
+        note = band_note if bands is None else bands.description
+        pngs = {"loops.png": side.submit(png, plot_loops, worker=-1, model=model_loops,
+                                         measured=measured_loops, title="Model vs measurement",
+                                         bands=loop_bands, band_note=note)}  # fmt: skip
+        simulations = {run.name: simulations[run.name] if run.name in simulations
+                       else simulate_run(run) for run in traces}  # fmt: skip
+        comparisons, rows = [], []
+        for run in traces:  # each run read once for its peaks (and here its noise floor)
+            reading = PeriodicReading(run.time, run_frequency(run)) if peaks == "robust" else None
+            offset = offsets.get(run.name, 0.0)
+            comparisons.append(compare_run(run, simulations[run.name], peaks=peaks,
+                                           offset=offset, reading=reading))  # fmt: skip
+            if not side_by_side:
+                rows.append(_floor_row(run, peaks, reading))
+        errors = comparison_frame(comparisons)
+        band_frame = None
+        if bands is not None:
+            band_frame = bands.peaks.drop(columns="run").add_prefix("simulated_")
+            errors = pd.concat([errors, band_frame], axis=1)
+            band_frame = bands.peaks.drop(columns="run")
+        rebound_table = error_table(errors, "delta_rebound [%]")
+        compression_table = error_table(errors, "delta_compression [%]")
+
+        def peak_frame(kind: str) -> pd.DataFrame:
+            return pd.DataFrame(
+                {
+                    "frequency [Hz]": errors["frequency [Hz]"],
+                    "peak_velocity [m/s]": errors["peak_velocity [m/s]"],
+                    "rebound [N]": errors[f"{kind}_rebound [N]"],
+                    "compression [N]": errors[f"{kind}_compression [N]"],
+                }
+            )
+
+        # falloff.png needs no floor: drawn (where the loops were) while the floor is read
+        pngs["falloff.png"] = side.submit(png, plot_falloff, worker=-1,
+                                          model=peak_frame("simulated"),
+                                          measured=peak_frame("measured"), band=band_frame,
+                                          band_note=note)  # fmt: skip
+        floor = _floor_table(side.result(side.first[0]) if side_by_side else rows)
+        for index, (kind, table) in enumerate((("rebound", rebound_table),
+                                               ("compression", compression_table))):  # fmt: skip
+            pngs[f"heatmap_{kind}.png"] = side.submit(
+                png, plot_error_heatmap, worker=index, table=table,
+                title=f"δ {kind} (Eq. 24, {peaks} peaks; noise floor "
+                f"{floor[f'floor_{kind} [%]'].mean():.2f} %)",
+            )  # fmt: skip
         summary = _summary(
             traces, params, errors, rebound_table, compression_table, title, floor, peaks, offsets
         ) + _band_section(errors, bands, note) + _conditioning_section(
-            getattr(simulate_run, "conditioning", None))  # fmt: skip
+            getattr(simulate_run, "conditioning", None), traces.names)  # fmt: skip
+        drawn = {name: side.result(ticket) for name, ticket in pngs.items()}
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    try:
+        errors.to_csv(staging / "errors.csv", index=False, float_format="%.6g")
+        for name, data in drawn.items():
+            (staging / name).write_bytes(data)
         (staging / "report.md").write_text(summary, encoding="utf-8")
         out_dir.mkdir(parents=True, exist_ok=True)
         files = {}
@@ -267,14 +292,35 @@ def _band_section(errors: pd.DataFrame, bands, note: str | None) -> str:
     return "\n".join(lines) + "\n\n"
 
 
-def _conditioning_section(conditioning) -> str:
+def _conditioning_section(conditioning, names: Sequence[str] = ()) -> str:
+    """What drove the model per run, in the order of ``names`` (the records), whatever order
+    the runs were simulated in."""
     if not conditioning:
         return ""
+    order = {name: index for index, name in enumerate(names)}
+    conditioning = dict(
+        sorted(conditioning.items(), key=lambda item: order.get(item[0], len(order)))
+    )
     lines = ["## Input conditioning", "",
              "What drove the model per run (fdident.rig.conditioning): the cutoff and any line "
              "removed from the displacement.", ""]  # fmt: skip
     lines += [f"- {name}: {item.describe()}" for name, item in conditioning.items()]
     return "\n".join(lines) + "\n"
+
+
+def png(plot: Callable, **arguments) -> bytes:
+    """The PNG bytes ``plot(path=..., **arguments)`` writes (a plot of
+    :mod:`fdident.analysis.plots`), drawn in memory."""
+    from io import BytesIO
+
+    buffer = BytesIO()
+    plot(path=buffer, **arguments)
+    return buffer.getvalue()
+
+
+def floor_rows(traces: Traces, peaks: str = "robust") -> list[tuple]:
+    """The rows of :func:`floor_frame`, one per run."""
+    return [_floor_row(run, peaks) for run in traces]
 
 
 def floor_frame(traces: Traces, peaks: str = "robust") -> pd.DataFrame:
@@ -283,7 +329,7 @@ def floor_frame(traces: Traces, peaks: str = "robust") -> pd.DataFrame:
     The floor is the mean δ a perfect model would show, given that noise and
     the peak reading ``peaks`` (:func:`fdident.analysis.metrics.noise_floor`).
     """
-    return _floor_table([_floor_row(run, peaks) for run in traces])
+    return _floor_table(floor_rows(traces, peaks))
 
 
 def _floor_row(run: Run, peaks: str, reading: PeriodicReading | None = None) -> tuple:

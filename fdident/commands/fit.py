@@ -358,5 +358,8 @@ def _write_fit_folder(outcome, traces, folder, args) -> None:
             # each run with its own condition (and group) after a fit with conditions
             run_params = getattr(result, "run_parameters", result.parameters)
             simulate_run = measured_run_simulator(simulator, run_params, settings.input_cutoff)
+            from fdident.identify.radau import stop_threads
+
+            stop_threads()  # the solve's idle threads: the report forks its side workers
             heatmap_report(traces, result.parameters, folder / "heatmap", simulate_run,
                            offsets=result.offsets)  # fmt: skip

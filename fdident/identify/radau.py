@@ -34,7 +34,6 @@ from __future__ import annotations
 import ctypes
 import warnings
 from concurrent.futures import ThreadPoolExecutor
-from functools import cache
 from importlib.resources import files
 
 import numpy as np
@@ -199,7 +198,19 @@ class RadauMap:
         return states.T, out_sens, residual
 
 
-@cache
+#: The maps' worker threads by thread count.
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+
+
 def _thread_pool(threads: int) -> ThreadPoolExecutor:
     """Worker threads shared by every map, started once (per call they cost ~5 ms each)."""
-    return ThreadPoolExecutor(threads, thread_name_prefix="radau-map")
+    if threads not in _POOLS:
+        _POOLS[threads] = ThreadPoolExecutor(threads, thread_name_prefix="radau-map")
+    return _POOLS[threads]
+
+
+def stop_threads() -> None:
+    """End the maps' worker threads (the next map starts them again), e.g. before the
+    process forks (:mod:`fdident.analysis.workers` forks only a process of one thread)."""
+    while _POOLS:
+        _POOLS.popitem()[1].shutdown(wait=True)

@@ -139,3 +139,39 @@ def test_loops_are_the_last_whole_cycle_the_displacement_shows():
     closure = 2e-4 / 0.95 + 2 * np.pi * 0.95 * 0.0185 / 300
     assert abs(cycle.displacement[-1] - cycle.displacement[0]) < closure
     assert cycle.time[-1] - cycle.time[0] == pytest.approx(1 / 0.95, abs=2 / 300)
+
+
+def broken_falloff(path, **arguments):
+    raise ConfigError("falloff broke", location="falloff")
+
+
+@pytest.mark.parametrize("workers", [0, 2])
+def test_a_figure_that_fails_writes_nothing(tmp_path, monkeypatch, workers):
+    from fdident.analysis import plots
+
+    monkeypatch.setattr(plots, "plot_falloff", broken_falloff)  # forked workers inherit it
+    with pytest.raises(ConfigError, match="falloff broke"):
+        heatmap_report(read_measurements(GOOD), ParameterSet.default(), tmp_path / "out",
+                       fake_simulation, workers=workers)  # fmt: skip
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_side_workers_write_the_same_files_as_this_process(tmp_path):
+    """Noise floor and figures in forked workers, or all here: byte for byte the same report
+    (real simulations of the example set, one of its runs' loops drawn first)."""
+    from fdident.analysis.workers import can_fork
+    from fdident.commands.common import measured_run_simulator
+    from fdident.simulate import Simulator
+
+    traces = read_measurements(Path(__file__).parents[2] / "measurements" / "example-fd-damper")
+    params = ParameterSet.default()
+    simulate_run = measured_run_simulator(Simulator(), params, "auto")
+    for workers in (0, 2):
+        heatmap_report(traces, params, tmp_path / str(workers), simulate_run, workers=workers)
+    assert can_fork()  # the second report was drawn beside this process
+    for name in REPORT_FILES:
+        assert (tmp_path / "2" / name).read_bytes() == (tmp_path / "0" / name).read_bytes(), name
+    report = (tmp_path / "0" / "report.md").read_text()
+    conditioned = [line.split(":")[0][2:] for line in report.splitlines()
+                   if line.startswith("- ") and ": auto:" in line]  # fmt: skip
+    assert conditioned == list(traces.names)  # in the records' order, loops simulated first

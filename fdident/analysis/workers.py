@@ -1,0 +1,244 @@
+"""The heatmap report's side work (noise floor, figures) in forked processes beside its own.
+
+The report's figures (matplotlib's import, then four PNGs) and its noise floor do not need
+the simulations the main process computes meanwhile. On a machine with more than one core,
+:class:`SideWorkers` forks processes that import matplotlib at once, take tasks through a
+pipe (module-level functions and their arguments, pickled) and send back each result, or
+the exception it raised. A forked process starts with the parent's memory (its imports, the
+records), so its first task, given when it is forked, needs no pickling.
+
+A fork copies only the calling thread: a lock another thread held at that moment would stay
+locked in the child. The workers are forked only from a process that runs one thread (on
+Linux, ``/proc/self/task``) and with the ``fork`` start method; otherwise, and with
+``count=0``, every task runs in this process when it is handed in, with the same results
+and exceptions. A worker ignores SIGINT (its parent stops it); :meth:`SideWorkers.close`
+ends and reaps every worker, also after an error (SIGTERM ends a worker at once).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+#: Workers the heatmap report forks: its side work fills one more core, the main process
+#: the other.
+DEFAULT_WORKERS = 2
+
+#: What a worker imports before its first task (what the figures need), while the parent
+#: simulates.
+WARM_IMPORTS = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.image",
+                "matplotlib.collections", "fdident.analysis.plots")  # fmt: skip
+
+
+def single_threaded() -> bool:
+    """Whether this process runs one thread (Linux: ``/proc/self/task``; elsewhere False)."""
+    try:
+        return len(os.listdir("/proc/self/task")) == 1
+    except OSError:
+        return False
+
+
+def can_fork() -> bool:
+    """Whether workers may be forked here: the ``fork`` start method, more than one core,
+    and one thread in this process."""
+    import multiprocessing
+
+    if "fork" not in multiprocessing.get_all_start_methods() or (os.cpu_count() or 1) < 2:
+        return False
+    return single_threaded()
+
+
+class WorkerError(RuntimeError):
+    """A worker's task raised an exception that could not be sent back as it was."""
+
+
+class _Inline:
+    """A task run in this process: its result, or the exception it raised."""
+
+    def __init__(self, function, args, kwargs):
+        try:
+            self.value, self.error = function(*args, **kwargs), None
+        except Exception as error:  # noqa: BLE001 - raised again by result()
+            self.value, self.error = None, error
+
+
+class SideWorkers:
+    """Forked processes that run tasks beside this one, or this process when none can fork.
+
+    Parameters
+    ----------
+    count
+        Processes to fork (0: run every task here).
+    first
+        Optional task per worker, ``(function, args)``, run first with the memory the worker
+        was forked with (nothing pickled); its result comes back as any other.
+
+    Use it as a context manager; :meth:`submit` hands a task to a worker (by index, or the
+    one with the fewest tasks), :meth:`result` waits for one. Results come back in the order
+    each worker was given its tasks.
+    """
+
+    def __init__(self, count: int = DEFAULT_WORKERS,
+                 first: Sequence[tuple[Callable, tuple] | None] = ()) -> None:  # fmt: skip
+        self._workers: list[tuple[Any, Any]] = []  # (process, connection)
+        self._pending: list[list[int]] = []
+        self._done: dict[int, Any] = {}
+        self._next = 0
+        self.first: list[int | None] = []
+        if count > 0 and can_fork():
+            import multiprocessing
+
+            context = multiprocessing.get_context("fork")
+            for index in range(count):
+                task = first[index] if index < len(first) else None
+                parent, child = context.Pipe()
+                process = context.Process(target=_serve, args=(child, task), daemon=True,
+                                          name=f"fdident-side-{index}")  # fmt: skip
+                process.start()
+                child.close()
+                self._workers.append((process, parent))
+                self._pending.append([])
+                self.first.append(self._ticket(index) if task else None)
+        else:
+            for task in first:
+                self.first.append(None if task is None else self._inline(task[0], task[1], {}))
+        self.count = len(self._workers)
+
+    def __enter__(self) -> SideWorkers:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close(error=exc[0] is not None)
+
+    def _ticket(self, index: int) -> int:
+        ticket = self._next
+        self._next += 1
+        self._pending[index].append(ticket)
+        return ticket
+
+    def _inline(self, function, args, kwargs) -> int:
+        ticket = self._next
+        self._next += 1
+        self._done[ticket] = _Inline(function, args, kwargs)
+        return ticket
+
+    def submit(self, function: Callable, *args, worker: int | None = None, **kwargs) -> int:
+        """Hand ``function(*args, **kwargs)`` to a worker (``worker``: its index, modulo the
+        count; default the one with the fewest tasks waiting); return its ticket."""
+        if not self._workers:
+            return self._inline(function, args, kwargs)
+        if worker is None:
+            worker = min(range(self.count), key=lambda i: len(self._pending[i]))
+        worker %= self.count
+        self._workers[worker][1].send((function, args, kwargs))
+        return self._ticket(worker)
+
+    def result(self, ticket: int) -> Any:
+        """The value of the task ``ticket``; its exception raised here if it raised one."""
+        while ticket not in self._done:
+            index = next(i for i, tickets in enumerate(self._pending) if ticket in tickets)
+            process, connection = self._workers[index]
+            try:
+                kind, value = connection.recv()
+            except EOFError:
+                process.join(timeout=5)
+                raise WorkerError(f"worker {process.name} ended (exit code {process.exitcode})"
+                                  " before its task was done") from None  # fmt: skip
+            except Exception as error:  # a reply that does not unpickle here
+                raise WorkerError(f"worker {process.name}: its reply could not be read "
+                                  f"({type(error).__name__}: {error})") from error  # fmt: skip
+            self._done[self._pending[index].pop(0)] = (kind, value)
+        done = self._done.pop(ticket)
+        if isinstance(done, _Inline):
+            if done.error is not None:
+                raise done.error
+            return done.value
+        kind, value = done
+        if kind == "error":
+            raise value
+        if kind == "unpicklable":
+            raise WorkerError(value)
+        return value
+
+    def close(self, error: bool = False) -> None:
+        """End every worker: asked to stop after its tasks, or stopped at once after an
+        ``error`` here; reaped either way."""
+        for process, connection in self._workers:
+            try:
+                if not error:
+                    connection.send(None)
+            except OSError:
+                pass
+            if error:
+                process.terminate()
+        for process, connection in self._workers:
+            process.join(timeout=None if not error else 5)
+            if process.is_alive():
+                process.kill()
+                process.join()
+            connection.close()
+        self._workers = []
+
+
+def _serve(connection, first) -> None:
+    """A worker's loop: warm the imports, run the first task, then each task received until
+    ``None``; send back ``("ok", value)``, ``("error", exception)`` or, if that does not
+    pickle, ``("unpicklable", text)``."""
+    import gc
+    import importlib
+    import signal
+
+    # the parent's objects left out of this process's garbage collections: walking them
+    # (a fit's whole heap) would cost time and copy the pages it touches
+    gc.freeze()
+    # The parent handles an interrupt and stops its workers; a worker ends on SIGTERM
+    # without the handlers it was forked with (fdident.outputs' staged output is the
+    # parent's).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for name in ("SIGTERM", "SIGHUP", "SIGQUIT"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_DFL)
+    if first is not None:
+        _answer(connection, *first, {})
+    if "matplotlib" not in sys.modules:
+        _without_property_lists()
+    for name in WARM_IMPORTS:
+        importlib.import_module(name)
+    while True:
+        try:
+            task = connection.recv()
+        except EOFError:
+            break
+        if task is None:
+            break
+        _answer(connection, *task)
+    connection.close()
+    sys.stdout.flush()
+
+
+def _without_property_lists() -> None:
+    """matplotlib without the property lists of its ``set`` docstrings: at import it writes
+    one for every artist class (``matplotlib.artist.kwdoc``, 0.18 of 0.46 s of CPU here); a
+    worker that only draws never shows a docstring. The drawing is the same."""
+    import matplotlib.artist
+
+    if callable(getattr(matplotlib.artist, "kwdoc", None)):
+        matplotlib.artist.kwdoc = lambda artist: ""
+
+
+def _answer(connection, function, args, kwargs) -> None:
+    import pickle
+    import traceback
+
+    try:
+        reply = ("ok", function(*args, **kwargs))
+    except Exception as error:  # noqa: BLE001 - sent to the parent, which raises it
+        reply = ("error", error)
+    try:
+        connection.send(reply)
+    except (pickle.PicklingError, TypeError, AttributeError):
+        text = "".join(traceback.format_exception(reply[1])) if reply[0] == "error" else (
+            f"the result of {getattr(function, '__name__', function)} does not pickle")  # fmt: skip
+        connection.send(("unpicklable", text))
