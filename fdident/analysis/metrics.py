@@ -433,6 +433,7 @@ def compare_run(
     peaks: str = "robust",
     offset: float = 0.0,
     reading: PeriodicReading | None = None,
+    frequency: float | None = None,
 ) -> RunComparison:
     """Compare a measured run with its simulation: peaks (Eq. 24), RMS and energy.
 
@@ -454,6 +455,9 @@ def compare_run(
     reading
         The :class:`PeriodicReading` of the run's time grid at the frequency its
         displacement shows, if already built (used when it is that reading).
+    frequency
+        That frequency [Hz] (:func:`fdident.rig.signals.run_frequency` of ``run``), if
+        already known.
 
     Raises
     ------
@@ -464,7 +468,8 @@ def compare_run(
         raise TraceError(
             "simulation is not on the time grid of the measurement", location=f"run {run.name!r}"
         )
-    frequency = run_frequency(run)  # the cycles the displacement shows, not the plan's
+    if frequency is None:  # the cycles the displacement shows, not the plan's
+        frequency = run_frequency(run)
     measured_cycle = last_cycle(run, frequency)
     measured_cycle = replace(measured_cycle, force=measured_cycle.force - offset)
     simulated_cycle = last_cycle(simulated, frequency)

@@ -192,10 +192,12 @@ def heatmap_report(
                        else simulate_run(run) for run in traces}  # fmt: skip
         comparisons, rows = [], []
         for run in traces:  # each run read once for its peaks (and here its noise floor)
-            reading = PeriodicReading(run.time, run_frequency(run)) if peaks == "robust" else None
+            frequency = run_frequency(run)
+            reading = PeriodicReading(run.time, frequency) if peaks == "robust" else None
             offset = offsets.get(run.name, 0.0)
             comparisons.append(compare_run(run, simulations[run.name], peaks=peaks,
-                                           offset=offset, reading=reading))  # fmt: skip
+                                           offset=offset, reading=reading,
+                                           frequency=frequency))  # fmt: skip
             if not side_by_side:
                 rows.append(_floor_row(run, peaks, reading))
         errors = comparison_frame(comparisons)
