@@ -34,6 +34,10 @@ Run: ``.venv/bin/python benchmarks/bench_commands.py`` (about 10 minutes on a qu
   of the child) and the 1-minute load average when each run ended.
 - profile: each command once more under cProfile with a CPU-time clock, cumulative CPU
   seconds of its parts (parts overlap: imports count inside the part that triggers them).
+  Only the command's own process is profiled: where the heatmap report's noise floor and
+  figures run in forked side workers (``fdident.analysis.workers``), the profile shows the
+  fork and the waiting for their results instead; the CPU time of the timed runs counts
+  the workers too (they are the command's children, reaped before it ends).
 - outputs: every file the heatmap and the fit write is compared, each before tree against
   after (byte for byte; fitted.yaml's numbers and the CSV tables within 1e-9 relative).
 
@@ -148,6 +152,8 @@ PARTS = {
         ),
         ("  peaks and errors", "analysis/metrics.py:*(compare_run)"),
         ("  plots (4 figures)", "analysis/plots.py:*(plot_*)"),
+        ("  forking the side workers", "analysis/workers.py:*(__init__)"),
+        ("  waiting for the side workers (floor, figures)", "analysis/workers.py:*(result)"),
         ("reading the data", "rig/canonical.py:*(read_measurements)"),
     ],
     "fit": [
@@ -173,6 +179,8 @@ PARTS = {
             ("analysis/report.py:*(floor_frame)", "analysis/report.py:*(_floor_row)"),
         ),
         ("    plots (4 figures)", "analysis/plots.py:*(plot_*)"),
+        ("    waiting for the side workers (figures)", "analysis/workers.py:*(result)"),
+        ("forking the side workers (before the solve)", "analysis/workers.py:*(__init__)"),
         ("reading the data", "rig/canonical.py:*(read_measurements)"),
     ],
 }

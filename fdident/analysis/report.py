@@ -107,7 +107,7 @@ def heatmap_report(
     offsets: Mapping[str, float] | None = None,
     bands: Any = None,
     band_note: str | None = None,
-    workers: int | None = None,
+    workers: Any = None,
 ) -> Report:
     """Simulate each run through its measured displacement, compare and write the report.
 
@@ -152,11 +152,15 @@ def heatmap_report(
     workers
         Processes forked for the noise floor and the figures beside the simulations
         (:mod:`fdident.analysis.workers`; default ``DEFAULT_WORKERS``, 0: all in this
-        process). The files are the same either way; where this process cannot fork (more
-        than one thread, one core, no ``fork``), everything runs here.
+        process), or the :class:`~fdident.analysis.workers.SideWorkers` of
+        :func:`start_side_workers` started earlier (their owner closes them). The files are
+        the same either way; where this process cannot fork (more than one thread, one
+        core, no ``fork``), everything runs here.
     """
+    from contextlib import nullcontext
+
     from fdident.analysis.plots import plot_error_heatmap, plot_falloff, plot_loops
-    from fdident.analysis.workers import DEFAULT_WORKERS, SideWorkers, can_fork
+    from fdident.analysis.workers import SideWorkers
 
     out_dir = Path(out_dir)
     loop_runs = list(loop_runs) if loop_runs is not None else default_loop_runs(traces)
@@ -168,14 +172,12 @@ def heatmap_report(
     unknown = sorted(set(offsets) - set(traces.names))
     if unknown:
         raise ConfigError(f"offsets name unknown runs {unknown}", location="offsets")
-    workers = DEFAULT_WORKERS if workers is None else workers
     # Beside this process (where it can fork): one worker reads the noise floor and then
     # draws, the other draws; each imports matplotlib while the runs are simulated here.
-    side_by_side = workers > 0 and can_fork()
-    with SideWorkers(
-        workers if side_by_side else 0,
-        first=[(floor_rows, (traces, peaks))] if side_by_side else (),
-    ) as side:
+    given = isinstance(workers, SideWorkers)
+    started = workers if given else start_side_workers(traces, peaks, workers)
+    floor_ticket = started.floor_ticket(traces, peaks)
+    with nullcontext(started) if given else started as side:
         # the loop runs first: their loops are drawn while the others are simulated
         simulations = {name: simulate_run(traces[name]) for name in loop_runs}
         # The last whole cycle as the displacement shows it, not as the plan says.
@@ -198,7 +200,7 @@ def heatmap_report(
             comparisons.append(compare_run(run, simulations[run.name], peaks=peaks,
                                            offset=offset, reading=reading,
                                            frequency=frequency))  # fmt: skip
-            if not side_by_side:
+            if floor_ticket is None:
                 rows.append(_floor_row(run, peaks, reading))
         errors = comparison_frame(comparisons)
         band_frame = None
@@ -219,16 +221,17 @@ def heatmap_report(
                 }
             )
 
-        # falloff.png needs no floor: drawn (where the loops were) while the floor is read
-        pngs["falloff.png"] = side.submit(png, plot_falloff, worker=-1,
+        # falloff.png needs no floor: drawn (the second worker) while the floor is read; the
+        # heatmaps by the first (after the floor) and the last (after the loops)
+        pngs["falloff.png"] = side.submit(png, plot_falloff, worker=1,
                                           model=peak_frame("simulated"),
                                           measured=peak_frame("measured"), band=band_frame,
                                           band_note=note)  # fmt: skip
-        floor = _floor_table(side.result(side.first[0]) if side_by_side else rows)
+        floor = _floor_table(rows if floor_ticket is None else side.result(floor_ticket))
         for index, (kind, table) in enumerate((("rebound", rebound_table),
                                                ("compression", compression_table))):  # fmt: skip
             pngs[f"heatmap_{kind}.png"] = side.submit(
-                png, plot_error_heatmap, worker=index, table=table,
+                png, plot_error_heatmap, worker=-index, table=table,
                 title=f"δ {kind} (Eq. 24, {peaks} peaks; noise floor "
                 f"{floor[f'floor_{kind} [%]'].mean():.2f} %)",
             )  # fmt: skip
@@ -308,6 +311,23 @@ def _conditioning_section(conditioning, names: Sequence[str] = ()) -> str:
              "removed from the displacement.", ""]  # fmt: skip
     lines += [f"- {name}: {item.describe()}" for name, item in conditioning.items()]
     return "\n".join(lines) + "\n"
+
+
+def start_side_workers(traces: Traces, peaks: str = "robust", workers: int | None = None):
+    """The :class:`~fdident.analysis.workers.SideWorkers` of a heatmap report of ``traces``
+    (``workers`` processes, default ``DEFAULT_WORKERS``): forked now, where this process
+    can fork, the first reading the noise floor at once (with ``peaks``) and both importing
+    matplotlib. Started before other work (e.g. a fit's solve, whose threads would keep a
+    later fork from happening), they have it done by the time the report is written; hand
+    them to :func:`heatmap_report` as ``workers``, for one report, and close them after."""
+    from fdident.analysis.workers import DEFAULT_WORKERS, SideWorkers, can_fork
+
+    count = DEFAULT_WORKERS if workers is None else workers
+    if count > 0 and can_fork():
+        side = SideWorkers(count, first=[(floor_rows, (traces, peaks))])
+        side.floor_of = (traces, peaks)
+        return side
+    return SideWorkers(0)
 
 
 def png(plot: Callable, **arguments) -> bytes:

@@ -32,12 +32,22 @@ WARM_IMPORTS = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplot
                 "matplotlib.collections", "fdident.analysis.plots")  # fmt: skip
 
 
-def single_threaded() -> bool:
-    """Whether this process runs one thread (Linux: ``/proc/self/task``; elsewhere False)."""
-    try:
-        return len(os.listdir("/proc/self/task")) == 1
-    except OSError:
-        return False
+def single_threaded(settle: float = 0.1) -> bool:
+    """Whether this process runs one thread (Linux: ``/proc/self/task``; elsewhere False).
+    A thread just joined may still be listed while it ends: looked at again for up to
+    ``settle`` seconds."""
+    import time
+
+    deadline = time.monotonic() + settle
+    while True:
+        try:
+            if len(os.listdir("/proc/self/task")) == 1:
+                return True
+        except OSError:
+            return False
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.002)
 
 
 def can_fork() -> bool:
@@ -105,6 +115,17 @@ class SideWorkers:
             for task in first:
                 self.first.append(None if task is None else self._inline(task[0], task[1], {}))
         self.count = len(self._workers)
+        #: What the first worker's first task read, as ``(traces, peaks)`` (set by whoever
+        #: gave it: :func:`fdident.analysis.report.start_side_workers`).
+        self.floor_of: tuple | None = None
+
+    def floor_ticket(self, traces, peaks: str) -> int | None:
+        """The ticket of the first worker's first task if it read the noise floor of these
+        ``traces`` (the same object) with ``peaks``, else None."""
+        if self.floor_of is None or not self.first or self.first[0] is None:
+            return None
+        known, known_peaks = self.floor_of
+        return self.first[0] if known is traces and known_peaks == peaks else None
 
     def __enter__(self) -> SideWorkers:
         return self
@@ -165,16 +186,18 @@ class SideWorkers:
     def close(self, error: bool = False) -> None:
         """End every worker: asked to stop after its tasks, or stopped at once after an
         ``error`` here; reaped either way."""
-        for process, connection in self._workers:
+        for (process, connection), pending in zip(self._workers, self._pending, strict=True):
+            # a worker with a reply not read (a report not written) may be blocked sending it
+            stop = error or bool(pending)
             try:
-                if not error:
+                if not stop:
                     connection.send(None)
             except OSError:
-                pass
-            if error:
+                stop = True
+            if stop:
                 process.terminate()
         for process, connection in self._workers:
-            process.join(timeout=None if not error else 5)
+            process.join(timeout=5)
             if process.is_alive():
                 process.kill()
                 process.join()

@@ -161,8 +161,10 @@ def test_the_side_workers_write_the_same_files_as_this_process(tmp_path):
     (real simulations of the example set, one of its runs' loops drawn first)."""
     from fdident.analysis.workers import can_fork
     from fdident.commands.common import measured_run_simulator
+    from fdident.identify.radau import stop_threads
     from fdident.simulate import Simulator
 
+    stop_threads()  # an earlier test's fit leaves its sample map's threads in this process
     traces = read_measurements(Path(__file__).parents[2] / "measurements" / "example-fd-damper")
     params = ParameterSet.default()
     simulate_run = measured_run_simulator(Simulator(), params, "auto")

@@ -12,7 +12,16 @@ from fdident.analysis import workers
 from fdident.analysis.workers import SideWorkers, WorkerError, can_fork, single_threaded
 from fdident.errors import ConfigError
 
-forks = pytest.mark.skipif(not can_fork(), reason="this process cannot fork side workers")
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    """The process as a command's: an earlier test's fit leaves its sample map's threads."""
+    from fdident.identify.radau import stop_threads
+
+    stop_threads()
+
+
+forks = pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="one core: nothing is forked")
 
 
 def square_sum(values, power=2):

@@ -48,3 +48,30 @@ def test_the_fitted_traces_are_written_as_pandas_writes_them(tmp_path):
         write_float_csv(frame, ours)
         frame.to_csv(theirs, index=False, float_format="%.8g")
         assert ours.read_bytes() == theirs.read_bytes(), name
+
+
+def test_the_fits_side_workers_write_the_report_drawn_in_process(tmp_path, monkeypatch):
+    """Forked before the solve (floor and matplotlib while it runs), three side workers draw
+    the fit's heatmap report byte for byte as the fit's process draws it alone."""
+    from fdident.analysis import report
+    from fdident.commands import fit
+
+    counts, start = [], report.start_side_workers
+
+    def counted(*args, **kwargs):
+        side = start(*args, **kwargs)
+        counts.append(side.count)
+        return side
+
+    monkeypatch.setattr(report, "start_side_workers", counted)
+    argv = ["fit", str(DATA), "--params", str(ROOT / "configs" / "example_fit_start.yaml"),
+            "--free", "A_PVO", "--quiet", "--out"]  # fmt: skip
+    assert main([*argv, str(tmp_path / "side")]) == 0
+    monkeypatch.setattr(fit, "REPORT_WORKERS", 0)
+    assert main([*argv, str(tmp_path / "here")]) == 0
+    assert counts == [3, 0]
+    files = sorted(p.name for p in (tmp_path / "here" / "heatmap").iterdir())
+    assert files == sorted(report.REPORT_FILES)
+    for name in files:
+        side, here = (tmp_path / tree / "heatmap" / name for tree in ("side", "here"))
+        assert side.read_bytes() == here.read_bytes(), name
