@@ -242,13 +242,19 @@ def _serve(connection, first) -> None:
 
 
 def _without_property_lists() -> None:
-    """matplotlib without the property lists of its ``set`` docstrings: at import it writes
-    one for every artist class (``matplotlib.artist.kwdoc``, 0.18 of 0.46 s of CPU here); a
-    worker that only draws never shows a docstring. The drawing is the same."""
+    """matplotlib without the property lists and signatures of its ``set`` methods: at
+    import it writes them for every artist class (``matplotlib.artist.kwdoc`` and
+    ``Artist._update_set_signature_and_docstring``: 0.38 of 0.87 s of CPU measured here);
+    a worker that only draws never shows a docstring or a signature, and ``set`` works the
+    same (each class's calls ``Artist.set``). The drawing is the same, byte for byte
+    (``tests/analysis/test_report.py``)."""
     import matplotlib.artist
 
     if callable(getattr(matplotlib.artist, "kwdoc", None)):
         matplotlib.artist.kwdoc = lambda artist: ""
+    artist = getattr(matplotlib.artist, "Artist", None)
+    if artist is not None and hasattr(artist, "_update_set_signature_and_docstring"):
+        artist._update_set_signature_and_docstring = classmethod(lambda cls: None)
 
 
 def _answer(connection, function, args, kwargs) -> None:
