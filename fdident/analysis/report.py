@@ -175,8 +175,17 @@ def heatmap_report(
     # Beside this process (where it can fork): one worker reads the noise floor and then
     # draws, the other draws; each imports matplotlib while the runs are simulated here.
     given = isinstance(workers, SideWorkers)
-    started = workers if given else start_side_workers(traces, peaks, workers)
+    if not given:
+        started = start_side_workers(traces, peaks, workers)
+    elif workers.count and workers.floor is None:  # drawing workers: one to read the floor
+        started = start_side_workers(traces, peaks, workers)
+    else:
+        started = workers
     floor_ticket = started.floor_ticket(traces, peaks)
+    # who draws what: the floor's reader a heatmap after the floor, the others the loops
+    # (first), the falloff (needs no floor) and the other heatmap
+    reader = started.floor_worker
+    others = [i for i in range(started.count) if i != reader] or [reader]
     with nullcontext(started) if given else started as side:
         # the loop runs first: their loops are drawn while the others are simulated
         simulations = {name: simulate_run(traces[name]) for name in loop_runs}
@@ -187,7 +196,7 @@ def heatmap_report(
             _label(traces[n]): bands.loops[n] for n in loop_runs if n in bands.loops
         }  # fmt: skip
         note = band_note if bands is None else bands.description
-        pngs = {"loops.png": side.submit(png, plot_loops, worker=-1, model=model_loops,
+        pngs = {"loops.png": side.submit(png, plot_loops, worker=others[-1], model=model_loops,
                                          measured=measured_loops, title="Model vs measurement",
                                          bands=loop_bands, band_note=note)}  # fmt: skip
         simulations = {run.name: simulations[run.name] if run.name in simulations
@@ -221,17 +230,17 @@ def heatmap_report(
                 }
             )
 
-        # falloff.png needs no floor: drawn (the second worker) while the floor is read; the
-        # heatmaps by the first (after the floor) and the last (after the loops)
-        pngs["falloff.png"] = side.submit(png, plot_falloff, worker=1,
+        # falloff.png needs no floor: drawn while the floor is read
+        pngs["falloff.png"] = side.submit(png, plot_falloff, worker=others[0],
                                           model=peak_frame("simulated"),
                                           measured=peak_frame("measured"), band=band_frame,
                                           band_note=note)  # fmt: skip
         floor = _floor_table(rows if floor_ticket is None else side.result(floor_ticket))
-        for index, (kind, table) in enumerate((("rebound", rebound_table),
-                                               ("compression", compression_table))):  # fmt: skip
+        heatmaps = (("rebound", rebound_table, reader),
+                    ("compression", compression_table, others[-1]))  # fmt: skip
+        for kind, table, worker in heatmaps:
             pngs[f"heatmap_{kind}.png"] = side.submit(
-                png, plot_error_heatmap, worker=-index, table=table,
+                png, plot_error_heatmap, worker=worker, table=table,
                 title=f"δ {kind} (Eq. 24, {peaks} peaks; noise floor "
                 f"{floor[f'floor_{kind} [%]'].mean():.2f} %)",
             )  # fmt: skip
@@ -313,21 +322,38 @@ def _conditioning_section(conditioning, names: Sequence[str] = ()) -> str:
     return "\n".join(lines) + "\n"
 
 
-def start_side_workers(traces: Traces, peaks: str = "robust", workers: int | None = None):
+def start_side_workers(traces: Traces, peaks: str = "robust", workers: Any = None):
     """The :class:`~fdident.analysis.workers.SideWorkers` of a heatmap report of ``traces``
-    (``workers`` processes, default ``DEFAULT_WORKERS``): forked now, where this process
-    can fork, the first reading the noise floor at once (with ``peaks``) and both importing
-    matplotlib. Started before other work (e.g. a fit's solve, whose threads would keep a
-    later fork from happening), they have it done by the time the report is written; hand
-    them to :func:`heatmap_report` as ``workers``, for one report, and close them after."""
+    (``workers`` processes, default ``DEFAULT_WORKERS``; or the ``SideWorkers`` of
+    :func:`drawing_workers` forked earlier, to which one is added): forked now, where this
+    process can fork, the first reading the noise floor at once (with ``peaks``), each
+    importing matplotlib. Started before other work (e.g. a fit's solve, whose threads would
+    keep a later fork from happening), they have it done by the time the report is written;
+    hand them to :func:`heatmap_report` as ``workers``, for one report, and close them
+    after."""
     from fdident.analysis.workers import DEFAULT_WORKERS, SideWorkers, can_fork
 
+    task = (floor_rows, (traces, peaks))
+    if isinstance(workers, SideWorkers):
+        index = workers.add(task)
+        if index is not None:
+            workers.floor = (traces, peaks, index, workers.first[index])
+        return workers
     count = DEFAULT_WORKERS if workers is None else workers
     if count > 0 and can_fork():
-        side = SideWorkers(count, first=[(floor_rows, (traces, peaks))])
-        side.floor_of = (traces, peaks)
+        side = SideWorkers(count, first=[task])
+        side.floor = (traces, peaks, 0, side.first[0])
         return side
     return SideWorkers(0)
+
+
+def drawing_workers(count: int = 1):
+    """``count`` side workers that only import matplotlib for now, forked at a command's
+    start (its imports and reading then fill the second core); :func:`heatmap_report` adds
+    the one that reads the noise floor (``workers=`` these)."""
+    from fdident.analysis.workers import SideWorkers
+
+    return SideWorkers(count)
 
 
 def png(plot: Callable, **arguments) -> bytes:

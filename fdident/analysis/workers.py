@@ -97,35 +97,55 @@ class SideWorkers:
         self._done: dict[int, Any] = {}
         self._next = 0
         self.first: list[int | None] = []
+        #: ``(traces, peaks, worker index, ticket)`` of a worker's first task that reads the
+        #: noise floor (set by :func:`fdident.analysis.report.start_side_workers`).
+        self.floor: tuple | None = None
         if count > 0 and can_fork():
-            import multiprocessing
-
-            context = multiprocessing.get_context("fork")
             for index in range(count):
-                task = first[index] if index < len(first) else None
-                parent, child = context.Pipe()
-                process = context.Process(target=_serve, args=(child, task), daemon=True,
-                                          name=f"fdident-side-{index}")  # fmt: skip
-                process.start()
-                child.close()
-                self._workers.append((process, parent))
-                self._pending.append([])
-                self.first.append(self._ticket(index) if task else None)
+                self._fork(first[index] if index < len(first) else None)
         else:
             for task in first:
                 self.first.append(None if task is None else self._inline(task[0], task[1], {}))
-        self.count = len(self._workers)
-        #: What the first worker's first task read, as ``(traces, peaks)`` (set by whoever
-        #: gave it: :func:`fdident.analysis.report.start_side_workers`).
-        self.floor_of: tuple | None = None
+
+    @property
+    def count(self) -> int:
+        """Workers forked (0: every task runs here)."""
+        return len(self._workers)
+
+    def _fork(self, task) -> int:
+        import multiprocessing
+
+        context = multiprocessing.get_context("fork")
+        index = len(self._workers)
+        parent, child = context.Pipe()
+        process = context.Process(target=_serve, args=(child, task), daemon=True,
+                                  name=f"fdident-side-{index}")  # fmt: skip
+        process.start()
+        child.close()
+        self._workers.append((process, parent))
+        self._pending.append([])
+        self.first.append(self._ticket(index) if task else None)
+        return index
+
+    def add(self, first: tuple[Callable, tuple]) -> int | None:
+        """Fork one more worker whose first task is ``first`` (run with the memory it is
+        forked with), if workers were forked and this process still can; its index."""
+        if not self._workers or not can_fork():
+            return None
+        return self._fork(first)
 
     def floor_ticket(self, traces, peaks: str) -> int | None:
-        """The ticket of the first worker's first task if it read the noise floor of these
+        """The ticket of the worker's first task that reads the noise floor of these
         ``traces`` (the same object) with ``peaks``, else None."""
-        if self.floor_of is None or not self.first or self.first[0] is None:
+        if self.floor is None:
             return None
-        known, known_peaks = self.floor_of
-        return self.first[0] if known is traces and known_peaks == peaks else None
+        known, known_peaks, _, ticket = self.floor
+        return ticket if known is traces and known_peaks == peaks else None
+
+    @property
+    def floor_worker(self) -> int:
+        """Index of the worker that reads the noise floor (0 when none does)."""
+        return 0 if self.floor is None else self.floor[2]
 
     def __enter__(self) -> SideWorkers:
         return self

@@ -126,6 +126,15 @@ def fitted_offsets(path: Path, data_hash: str) -> tuple[dict[str, float], str | 
 
 
 def run(args: argparse.Namespace) -> int:
+    from fdident.analysis.report import drawing_workers
+
+    # one side worker imports matplotlib while this process imports and reads; the report
+    # adds the one that reads the noise floor (fdident.analysis.workers)
+    with drawing_workers() as side:
+        return _run(args, side)
+
+
+def _run(args: argparse.Namespace, side) -> int:
     from fdident.analysis.report import heatmap_report
     from fdident.parameter_groups import load_group_parameters, run_parameters
     from fdident.rig import Traces, read_measurements
@@ -156,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
                                         conditions is not None)  # fmt: skip
     report = heatmap_report(
         traces, params, args.out, simulate_run, loop_runs=args.loops, peaks=args.peaks,
-        offsets=offsets, bands=bands, band_note=band_note,
+        offsets=offsets, bands=bands, band_note=band_note, workers=side,
     )  # fmt: skip
     if band_note:
         print(f"note: {band_note}")
