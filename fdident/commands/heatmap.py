@@ -125,12 +125,17 @@ def fitted_offsets(path: Path, data_hash: str) -> tuple[dict[str, float], str | 
     return {str(name): float(value) for name, value in offsets.items()}, None
 
 
+#: Side workers forked at the command's start to draw its figures.
+DRAWING_WORKERS = 2
+
+
 def run(args: argparse.Namespace) -> int:
     from fdident.analysis.report import drawing_workers
 
-    # one side worker imports matplotlib while this process imports and reads; the report
-    # adds the one that reads the noise floor (fdident.analysis.workers)
-    with drawing_workers() as side:
+    # two side workers import matplotlib while this process imports and reads (the second
+    # core is idle meanwhile), the report adds the one that reads the noise floor; the three
+    # figures drawn after the simulations are then drawn at once (fdident.analysis.workers)
+    with drawing_workers(DRAWING_WORKERS) as side:
         return _run(args, side)
 
 
