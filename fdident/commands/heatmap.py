@@ -125,16 +125,18 @@ def fitted_offsets(path: Path, data_hash: str) -> tuple[dict[str, float], str | 
     return {str(name): float(value) for name, value in offsets.items()}, None
 
 
-#: Side workers forked at the command's start to draw its figures.
-DRAWING_WORKERS = 2
+#: Side workers forked at the command's start to draw its figures (a second one, for the
+#: three figures drawn after the simulations at once, took more CPU and no less time at
+#: load 2-2.5: benchmarks/results/commands.md).
+DRAWING_WORKERS = 1
 
 
 def run(args: argparse.Namespace) -> int:
     from fdident.analysis.report import drawing_workers
 
-    # two side workers import matplotlib while this process imports and reads (the second
-    # core is idle meanwhile), the report adds the one that reads the noise floor; the three
-    # figures drawn after the simulations are then drawn at once (fdident.analysis.workers)
+    # a side worker imports matplotlib while this process imports and reads (the second
+    # core is idle meanwhile), the report adds the one that reads the noise floor
+    # (fdident.analysis.workers)
     with drawing_workers(DRAWING_WORKERS) as side:
         return _run(args, side)
 

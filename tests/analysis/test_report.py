@@ -180,9 +180,8 @@ def test_the_side_workers_write_the_same_files_as_this_process(tmp_path):
 
 
 def test_cli_heatmap_draws_beside_itself(tmp_path, monkeypatch):
-    """``fdident heatmap`` forks two drawing workers at its start and the report adds the
-    one that reads the noise floor: three workers (byte for byte the report drawn here:
-    above)."""
+    """``fdident heatmap`` forks a drawing worker at its start and the report adds the one
+    that reads the noise floor: two workers (byte for byte the report drawn here: above)."""
     from fdident.analysis import report
     from fdident.identify.radau import stop_threads
 
@@ -197,6 +196,6 @@ def test_cli_heatmap_draws_beside_itself(tmp_path, monkeypatch):
     monkeypatch.setattr(report, "start_side_workers", kept)
     params = save_parameters(ParameterSet.default(), tmp_path / "p.yaml")
     assert main(["heatmap", str(GOOD), "--params", str(params), "--out", str(tmp_path / "o")]) == 0
-    assert [(count, reader) for count, reader, _ in seen] == [(3, 2)]
+    assert [(count, reader) for count, reader, _ in seen] == [(2, 1)]
     assert all(process.exitcode == 0 for process in seen[0][2])  # each asked to stop, and did
     assert sorted(p.name for p in (tmp_path / "o").iterdir()) == sorted(REPORT_FILES)
