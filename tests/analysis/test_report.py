@@ -156,32 +156,56 @@ def test_a_figure_that_fails_writes_nothing(tmp_path, monkeypatch, workers):
     assert list(tmp_path.iterdir()) == []
 
 
+#: Run in a fresh interpreter (one thread, as a command's process; a pytest-xdist worker
+#: runs execnet's threads and would draw everything in process).
+SIDE_BY_SIDE = """
+import os, sys
+os.environ["OPENBLAS_NUM_THREADS"] = "1"
+from pathlib import Path
+from fdident.analysis.report import REPORT_FILES, heatmap_report, start_side_workers
+from fdident.commands.common import measured_run_simulator
+from fdident.parameters import ParameterSet
+from fdident.rig import read_measurements
+from fdident.simulate import Simulator
+
+data, out = Path(sys.argv[1]), Path(sys.argv[2])
+traces = read_measurements(data)
+params = ParameterSet.default()
+simulate_run = measured_run_simulator(Simulator(), params, "auto")
+side = start_side_workers(traces)
+print("workers", side.count)
+with side:
+    heatmap_report(traces, params, out / "side", simulate_run, workers=side)
+heatmap_report(traces, params, out / "here", simulate_run, workers=0)
+"""
+
+
 def test_the_side_workers_write_the_same_files_as_this_process(tmp_path):
     """Noise floor and figures in forked workers, or all here: byte for byte the same report
     (real simulations of the example set, one of its runs' loops drawn first)."""
-    from fdident.analysis.workers import can_fork
-    from fdident.commands.common import measured_run_simulator
-    from fdident.identify.radau import stop_threads
-    from fdident.simulate import Simulator
+    import os
+    import subprocess
+    import sys
 
-    stop_threads()  # an earlier test's fit leaves its sample map's threads in this process
-    traces = read_measurements(Path(__file__).parents[2] / "measurements" / "example-fd-damper")
-    params = ParameterSet.default()
-    simulate_run = measured_run_simulator(Simulator(), params, "auto")
-    for workers in (0, 2):
-        heatmap_report(traces, params, tmp_path / str(workers), simulate_run, workers=workers)
-    assert can_fork()  # the second report was drawn beside this process
+    data = Path(__file__).parents[2] / "measurements" / "example-fd-damper"
+    done = subprocess.run([sys.executable, "-c", SIDE_BY_SIDE, str(data), str(tmp_path)],
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert f"workers {2 if (os.cpu_count() or 1) >= 2 else 0}" in done.stdout
     for name in REPORT_FILES:
-        assert (tmp_path / "2" / name).read_bytes() == (tmp_path / "0" / name).read_bytes(), name
-    report = (tmp_path / "0" / "report.md").read_text()
+        side, here = (tmp_path / tree / name for tree in ("side", "here"))
+        assert side.read_bytes() == here.read_bytes(), name
+    report = (tmp_path / "here" / "report.md").read_text()
     conditioned = [line.split(":")[0][2:] for line in report.splitlines()
                    if line.startswith("- ") and ": auto:" in line]  # fmt: skip
-    assert conditioned == list(traces.names)  # in the records' order, loops simulated first
+    assert conditioned == list(read_measurements(data).names)  # records' order, loops first
 
 
 def test_cli_heatmap_draws_beside_itself(tmp_path, monkeypatch):
     """``fdident heatmap`` forks a drawing worker at its start and the report adds the one
     that reads the noise floor: two workers (byte for byte the report drawn here: above)."""
+    import os
+
     from fdident.analysis import report
     from fdident.identify.radau import stop_threads
 
@@ -196,6 +220,8 @@ def test_cli_heatmap_draws_beside_itself(tmp_path, monkeypatch):
     monkeypatch.setattr(report, "start_side_workers", kept)
     params = save_parameters(ParameterSet.default(), tmp_path / "p.yaml")
     assert main(["heatmap", str(GOOD), "--params", str(params), "--out", str(tmp_path / "o")]) == 0
-    assert [(count, reader) for count, reader, _ in seen] == [(2, 1)]
+    forks = not os.environ.get("PYTEST_XDIST_WORKER")  # its worker runs execnet's threads
+    # (no drawing worker forked: the report draws here and adds none)
+    assert [(count, reader) for count, reader, _ in seen] == ([(2, 1)] if forks else [])
     assert all(process.exitcode == 0 for process in seen[0][2])  # each asked to stop, and did
     assert sorted(p.name for p in (tmp_path / "o").iterdir()) == sorted(REPORT_FILES)

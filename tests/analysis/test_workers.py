@@ -21,7 +21,13 @@ def _one_thread():
     stop_threads()
 
 
-forks = pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="one core: nothing is forked")
+#: pytest-xdist's workers run execnet's threads: there nothing is forked (by design), and
+#: these tests run serially (``pytest tests/analysis/test_workers.py``);
+#: ``tests/analysis/test_report.py`` checks the forked report in a fresh interpreter anyway.
+XDIST = bool(os.environ.get("PYTEST_XDIST_WORKER"))
+forks = pytest.mark.skipif(XDIST or (os.cpu_count() or 1) < 2,
+                           reason="a process of several threads (pytest-xdist) or one core: "
+                           "nothing is forked")  # fmt: skip
 
 
 def square_sum(values, power=2):
@@ -45,6 +51,7 @@ def unpicklable():
     return Unpicklable()
 
 
+@pytest.mark.skipif(XDIST, reason="pytest-xdist's worker runs execnet's threads")
 def test_the_test_process_can_fork():
     # the forked path is what the commands run: it must be the one these tests exercise
     assert single_threaded()

@@ -3,6 +3,7 @@ fit conditioned (each record conditioned once in the whole command)."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from fdident.cli import main
@@ -69,7 +70,8 @@ def test_the_fits_side_workers_write_the_report_drawn_in_process(tmp_path, monke
     assert main([*argv, str(tmp_path / "side")]) == 0
     monkeypatch.setattr(fit, "REPORT_WORKERS", 0)
     assert main([*argv, str(tmp_path / "here")]) == 0
-    assert counts == [3, 0]
+    forks = not os.environ.get("PYTEST_XDIST_WORKER")  # its worker runs execnet's threads
+    assert counts == [3 if forks else 0, 0]
     files = sorted(p.name for p in (tmp_path / "here" / "heatmap").iterdir())
     assert files == sorted(report.REPORT_FILES)
     for name in files:
