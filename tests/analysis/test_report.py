@@ -223,5 +223,6 @@ def test_cli_heatmap_draws_beside_itself(tmp_path, monkeypatch):
     forks = not os.environ.get("PYTEST_XDIST_WORKER")  # its worker runs execnet's threads
     # (no drawing worker forked: the report draws here and adds none)
     assert [(count, reader) for count, reader, _ in seen] == ([(2, 1)] if forks else [])
-    assert all(process.exitcode == 0 for process in seen[0][2])  # each asked to stop, and did
+    processes = [process for _, _, forked in seen for process in forked]
+    assert all(process.exitcode == 0 for process in processes)  # each asked to stop, and did
     assert sorted(p.name for p in (tmp_path / "o").iterdir()) == sorted(REPORT_FILES)
