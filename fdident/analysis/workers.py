@@ -22,6 +22,8 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from fdident.errors import FdidentError
+
 #: Workers the heatmap report forks: its side work fills one more core, the main process
 #: the other.
 DEFAULT_WORKERS = 2
@@ -60,8 +62,9 @@ def can_fork() -> bool:
     return single_threaded()
 
 
-class WorkerError(RuntimeError):
-    """A worker's task raised an exception that could not be sent back as it was."""
+class WorkerError(FdidentError, RuntimeError):
+    """A side worker ended before its task was done, or its task's result or exception
+    could not be sent back as it was (the command stops, nothing is written)."""
 
 
 class _Inline:
