@@ -290,6 +290,8 @@ def _answer(connection, function, args, kwargs) -> None:
         reply = ("error", error)
     try:
         connection.send(reply)
+    except OSError:  # the parent is gone (stopped, or ended without waiting): nothing to say
+        return
     except (pickle.PicklingError, TypeError, AttributeError):
         text = "".join(traceback.format_exception(reply[1])) if reply[0] == "error" else (
             f"the result of {getattr(function, '__name__', function)} does not pickle")  # fmt: skip
