@@ -127,5 +127,24 @@ def main(argv: list[str] | None = None) -> int:
         return interrupted.exit_code
 
 
+def console() -> None:
+    """The ``fdident`` executable (and ``python -m fdident``): :func:`main`, then exit.
+
+    After an interruption the staging folders are already gone (the stack unwound), so the
+    process ends at once instead of joining the worker threads of the interrupted
+    computation (the sample map's, a plan's): that join took 0.3-5 s under load while they
+    finished their runs, and once did not end at all.
+    """
+    code = main()
+    if code in _INTERRUPTION_CODES:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
+_INTERRUPTION_CODES = {128 + signum for signum in (signal.SIGINT, signal.SIGTERM)}
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console()
