@@ -5,8 +5,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
 
 from fdident.parameters import ParameterSet, load_parameters
+
+# Property tests check values, not speed: on 2 shared cores under load one example can take
+# longer than Hypothesis's 200 ms deadline, and data generation trips its "too slow" check.
+settings.register_profile(
+    "shared-cores", deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
+settings.load_profile("shared-cores")
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
