@@ -388,6 +388,14 @@ class FitResult:
                 out[name] = reasons
         return out
 
+    def _beyond_noise(self) -> str:
+        """What ``ci95`` counts that a likelihood of the noise alone does not ('' if nothing)."""
+        if self.interval_method.endswith("+held"):
+            return "the errors of the parameters held at their given values"
+        if self.adequacy is not None and not self.adequacy.adequate:
+            return "the model-form misfit"
+        return ""
+
     def profile_section(self, measurements=None, fit_dir=None) -> list[str]:
         """The report's pointer to ``fdident profile``: the command for the parameters whose
         95 % intervals are suspect, and the link to its report in ``profile/`` beside this one.
@@ -415,6 +423,12 @@ class FitResult:
             lines += [f"- {name}: {'; '.join(why)}" for name, why in suspect.items()]
             lines += ["", "The profile likelihood tells what the data determine about them "
                       "(each fixed on a grid, the others re-fitted):"]  # fmt: skip
+            counted = self._beyond_noise()
+            if counted:
+                lines[-1] = (f"{lines[-1][:-1]}. It counts the force noise only, not "
+                             f"{counted}, which the intervals above include: where one is wide "
+                             "for that reason, the profile is narrower and does not replace "
+                             "it:")  # fmt: skip
         else:
             lines += ["No 95 % interval above looks suspect (none wide, correlated beyond "
                       f"±{SUSPECT_CORRELATION} or at a bound). The profile likelihood checks "

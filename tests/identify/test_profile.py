@@ -260,6 +260,12 @@ def test_fit_report_suggests_a_profile_for_the_intervals_it_distrusts(closed_fit
         beyond.distrusted_intervals()["A_PVO"][-1] == "its interval reaches beyond a declared bound"
     )
     assert "No 95 % interval above looks suspect" in trusted.report()
+    # An interval wide because it counts the held parameters' errors: the profile counts
+    # the noise only, and the report says that it does not replace the interval.
+    assert "counts the force noise only" not in "\n".join(doubtful.profile_section())
+    held = "\n".join(replace(doubtful, interval_method="jackknife-floor+held").profile_section())
+    assert ("It counts the force noise only, not the errors of the parameters held at their "
+            "given values") in held  # fmt: skip
 
 
 def test_a_fit_report_names_the_data_and_output_folders_in_its_profile_command(
