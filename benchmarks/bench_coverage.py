@@ -223,7 +223,7 @@ def physical_intervals(cov, saved: dict) -> dict[str, tuple[float, float]]:
     return out
 
 
-def candidates(arrays, saved: dict) -> dict:
+def candidates(arrays, saved: dict, row: dict | None = None) -> dict:
     """Variants of the model-form intervals (``--candidates``): the envelope's bins per
     cycle K and significance z, the factor c on the bound, a sign per sample, the
     combination with the standard error, and the statistical part (Wald or the run
@@ -284,7 +284,119 @@ def candidates(arrays, saved: dict) -> dict:
                 label = f"{name} centre wald+{c:g}x"
                 cov = misfit.widened(np.nan_to_num(step.s2 * step.inverse), c * bound, t)
                 out[label] = Covariance(label, cov, dof, shift=step.shift)
+    if floor is not None:
+        out.update(width_candidates(arrays, saved, floor, bound, row))
     return out
+
+
+def width_candidates(arrays, saved: dict, floor, bound: np.ndarray, row: dict | None) -> dict:
+    """Intervals meant to be wide only for the parameters the misfit moves (``--candidates``;
+    pooled over seeds by ``benchmarks/bench_width.py``), each beside ``floor`` (the run
+    jackknife floored at Wald) and ``bound`` (the bias bound):
+
+    - ``contrast``: the weighting contrast d = θ_w − θ_u (the weighted fit against the
+      equal-weight estimate one Gauss-Newton step away, :func:`weighting_contrast`) as the
+      bias term, √((t·se)² + (k·d)²) with the jackknife floor's or Wald's se; ``fq where
+      contrast z>z``: floor-quadrature where |d| exceeds z noise standard errors of the
+      difference, the floor alone elsewhere;
+    - ``random field``: δ a zero-mean Gaussian field over the phase per run, its variance
+      per bin the systematic envelope and its correlation length the cycle-averaged
+      residual's (:func:`random_field_sd`): √((t·se_floor)² + (k·1.96·sd_i)²);
+    - ``unweighted-refit centre`` (with the fit's row: the unweighted fit, a second solve):
+      centred on that estimate, Wald's t·se ⊕ c·bound."""
+    from fdident.identify import misfit
+    from fdident.identify.uncertainty import Covariance
+
+    inverse, s2, dof = saved["inverse"], float(saved["s2"]), int(saved["dof"])
+    wald = np.nan_to_num(s2 * inverse)
+    cov, t, t_floor = np.nan_to_num(floor.covariance_theta), t_quantile(dof), t_quantile(floor.dof)
+    out = {}
+
+    def add(label, covariance, groups, shift=None):
+        out[label] = Covariance(label, covariance, groups, shift=shift)
+
+    contrast = weighting_contrast(arrays, inverse, dof)
+    if contrast is not None:
+        d, sd = contrast
+        for k in (1.0, 2.0, 3.0):
+            add(f"contrast floor+{k:g}·abs(d) quadrature",
+                misfit.widened(cov, k * np.abs(d), t_floor, "quadrature"), floor.dof)  # fmt: skip
+            add(f"contrast wald+{k:g}·abs(d) quadrature",
+                misfit.widened(wald, k * np.abs(d), t, "quadrature"), dof)  # fmt: skip
+        for z in (2.0, 3.0):
+            extra = np.where(np.abs(d) > z * sd, misfit.QUADRATURE * bound, 0.0)
+            add(f"fq where contrast z>{z:g}", misfit.widened(cov, extra, t_floor, "quadrature"),
+                floor.dof)  # fmt: skip
+    sd_field, _ = random_field_sd(arrays, inverse)
+    for k in (1.0, 2.0, 3.0, 4.0):
+        add(f"random field floor+{k:g}x quadrature",
+            misfit.widened(cov, k * 1.96 * sd_field, t_floor, "quadrature"), floor.dof)  # fmt: skip
+    if row is not None and "wald (before)" in row["values"]:
+        shift = np.array([theta_of(row["values"]["wald (before)"][str(k)], saved, i)
+                          for i, k in enumerate(saved["free"])])  # fmt: skip
+        for c in (0.3, 1.0, 1.2):
+            add(f"unweighted-refit centre wald+{c:g}x bound quadrature",
+                misfit.widened(wald, c * bound, t, "quadrature"), dof, shift)  # fmt: skip
+    return out
+
+
+def theta_of(value: float, saved: dict, i: int) -> float:
+    """A physical value of parameter i in the fit's scaled θ, relative to the fitted value."""
+    fitted = float(saved["values"][i])
+    if saved["logs"][i]:
+        return math.log(value / fitted) if value > 0 and fitted > 0 else math.nan
+    return (value - fitted) / float(saved["slope"][i])
+
+
+def weighting_contrast(arrays, inverse, dof: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The Hausman-style contrast of two weightings: d = θ_w − θ_u, θ_u the equal-weight
+    estimate one Gauss-Newton step from the weighted optimum
+    (:func:`fdident.identify.misfit.equal_weight`; ``inverse`` the fit's (J_PᵀWJ_P)⁺), and
+    its standard error under no discrepancy, √(Σ_t (G_w − G_u)_it² σ_t²) with σ_t² each
+    run's noise (pooled within fine phase bins, weighted units) and G_u = (J_uᵀJ_u)⁺J_uᵀ/w
+    acting on the weighted residual (None without the run weights)."""
+    from fdident.identify import misfit
+
+    step = misfit.equal_weight(arrays, dof)
+    if step is None:
+        return None
+    w = np.asarray(arrays.weights, dtype=float)[arrays.runs]
+    difference = (
+        np.nan_to_num(inverse) @ arrays.jac.T - step.inverse @ (arrays.jac / w[:, None] ** 2).T
+    )
+    noise, _ = run_noise_and_misfit(arrays)
+    return -step.shift, np.sqrt((difference**2) @ noise)
+
+
+def random_field_sd(arrays, inverse) -> tuple[np.ndarray, float]:
+    """The standard deviation of each parameter's shift G·δ when δ is a zero-mean Gaussian
+    field over the phase, independent between runs, with Var δ_t = e_t² (the systematic
+    envelope) and correlation exp(−Δφ²/2ℓ²) within a run: √diag(G K Gᵀ); ℓ per run the lag
+    (cycles) at which the autocorrelation of the cycle-averaged residual falls below 1/e,
+    the lag-1 value standing for the variance (lag 0 holds the noise too). Also the median
+    ℓ over the runs."""
+    from fdident.identify import misfit
+
+    g = misfit.gain(arrays, np.nan_to_num(inverse))
+    e = misfit.systematic_envelope(arrays).row_values()
+    variance, lengths = np.zeros(g.shape[0]), []
+    for run in np.unique(arrays.runs):
+        rows = np.flatnonzero(arrays.runs == run)
+        phase, r = arrays.phase[rows], arrays.residual[rows]
+        n_fine = max(8, int(phase.size / max(float(np.ptp(phase)), 1e-9)))
+        fine = np.minimum((np.mod(phase, 1.0) * n_fine).astype(int), n_fine - 1)
+        count = np.bincount(fine, minlength=n_fine).astype(float)
+        mean = np.bincount(fine, r, minlength=n_fine) / np.maximum(count, 1)
+        mean -= mean.mean()
+        acf = np.real(np.fft.ifft(np.abs(np.fft.fft(mean)) ** 2)) / n_fine
+        rho = acf / (acf[1] if acf[1] > 0 else max(acf[0], 1e-300))
+        below = np.flatnonzero(rho[1 : n_fine // 2] < math.exp(-1))
+        length = max(((below[0] + 1) if below.size else n_fine // 2) / n_fine, 1e-3)
+        lengths.append(length)
+        lag = phase[:, None] - phase[None, :]
+        kernel = np.exp(-0.5 * (lag / length) ** 2) * np.outer(e[rows], e[rows])
+        variance += np.einsum("it,ts,is->i", g[:, rows], kernel, g[:, rows])
+    return np.sqrt(variance), float(np.median(lengths))
 
 
 def reweighted(arrays, factor: np.ndarray, dof: int):
@@ -358,7 +470,7 @@ def evaluate_saved(folder: Path, with_candidates: bool) -> list[dict]:
         methods, _ = covariance_methods(arrays, float(saved["s2"]), int(saved["dof"]),
                                         saved["inverse"], saved["undetermined"])  # fmt: skip
         if with_candidates:
-            methods.update(candidates(arrays, saved))
+            methods.update(candidates(arrays, saved, row))
         values = {str(k): float(v) for k, v in zip(saved["free"], saved["values"], strict=True)}
         differences: dict[str, float] = {}
         row["intervals"].pop("default (ci95)", None)
