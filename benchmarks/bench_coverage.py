@@ -298,7 +298,9 @@ def width_candidates(arrays, saved: dict, floor, bound: np.ndarray, row: dict | 
       equal-weight estimate one Gauss-Newton step away, :func:`weighting_contrast`) as the
       bias term, √((t·se)² + (k·d)²) with the jackknife floor's or Wald's se; ``fq where
       contrast z>z``: floor-quadrature where |d| exceeds z noise standard errors of the
-      difference, the floor alone elsewhere;
+      difference, the floor alone elsewhere; ``contrast (misfit-weighted)`` and ``contrast
+      (run-normalised)``: d against the step to each run weighted by 1/√(σ² + ē²) (its noise
+      and its systematic envelope's mean square) or by 1/(its residual's RMS);
     - ``random field``: δ a zero-mean Gaussian field over the phase per run, its variance
       per bin the systematic envelope and its correlation length the cycle-averaged
       residual's (:func:`random_field_sd`): √((t·se_floor)² + (k·1.96·sd_i)²);
@@ -327,6 +329,22 @@ def width_candidates(arrays, saved: dict, floor, bound: np.ndarray, row: dict | 
             extra = np.where(np.abs(d) > z * sd, misfit.QUADRATURE * bound, 0.0)
             add(f"fq where contrast z>{z:g}", misfit.widened(cov, extra, t_floor, "quadrature"),
                 floor.dof)  # fmt: skip
+    if arrays.weights is not None:  # contrasts against two more weightings (no noise test)
+        noise, misfit2 = run_noise_and_misfit(arrays)
+        w = np.asarray(arrays.weights, dtype=float)[arrays.runs]
+        rms = np.zeros(arrays.runs.size)
+        for run in np.unique(arrays.runs):
+            rows = arrays.runs == run
+            rms[rows] = np.sqrt(np.mean((arrays.residual[rows] / w[rows]) ** 2))
+        others = {"misfit-weighted": 1.0 / np.sqrt(noise + misfit2), "run-normalised": 1.0 / rms}
+        for name, factor in others.items():
+            d = -reweighted(arrays, factor, dof).shift
+            for k in (1.0, 3.0):
+                half = k * np.abs(d)
+                add(f"contrast ({name}) floor+{k:g}·abs(d) quadrature",
+                    misfit.widened(cov, half, t_floor, "quadrature"), floor.dof)  # fmt: skip
+                add(f"contrast ({name}) wald+{k:g}·abs(d) quadrature",
+                    misfit.widened(wald, half, t, "quadrature"), dof)  # fmt: skip
     sd_field, _ = random_field_sd(arrays, inverse)
     for k in (1.0, 2.0, 3.0, 4.0):
         add(f"random field floor+{k:g}x quadrature",
