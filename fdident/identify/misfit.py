@@ -28,9 +28,12 @@ centre: the noise weights 1/σ_run trust the quiet runs, but where the fit is no
 adequate the model-form error, not the noise, sets their residual, and the weighted estimate
 is further off than one that weights every run alike (measured, benchmarks/bench_coverage.py).
 :func:`equal_weight` takes one Gauss-Newton step from the weighted optimum to the
-equal-weight least squares (exact for a linear model), and the interval is that estimate ±
-its Wald t·standard error + ABSORBED times its own bias bound (the bias-bound recipe on the
-equal-weight residual, none of its constants changed); it need not hold the fitted value at
+equal-weight least squares (exact for a linear model; for the damper one step is not the
+optimum: where Wald covers in the model-form family it lands a median 1.26 Wald half-widths
+from the truth, the equal-weight optimum 0.57, benchmarks/bench_width.py), and the interval
+is that estimate ± its Wald t·standard error + ABSORBED times its own bias bound (the
+bias-bound recipe on the equal-weight residual, none of its constants changed); it need not
+hold the fitted value at
 its centre (:class:`fdident.identify.uncertainty.Covariance` ``shift``). Where the noise, not
 the misfit, sets the residual of most runs equal weights cost width (a linear case in
 tests/identify/test_misfit.py: 1.6-2.5× floor-bias's).
