@@ -12,8 +12,16 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from pathlib import Path  # noqa: E402
 
 import pytest  # noqa: E402
+from hypothesis import HealthCheck, settings  # noqa: E402
 
 from fdident.parameters import ParameterSet, load_parameters  # noqa: E402
+
+# Property tests check values, not speed: on 2 shared cores under load one example can take
+# longer than Hypothesis's 200 ms deadline, and data generation trips its "too slow" check.
+settings.register_profile(
+    "shared-cores", deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
+settings.load_profile("shared-cores")
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
