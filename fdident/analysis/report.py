@@ -327,10 +327,9 @@ def start_side_workers(traces: Traces, peaks: str = "robust", workers: Any = Non
     (``workers`` processes, default ``DEFAULT_WORKERS``; or the ``SideWorkers`` of
     :func:`drawing_workers` forked earlier, to which one is added): forked now, where this
     process can fork, the first reading the noise floor at once (with ``peaks``), each
-    importing matplotlib. Started before other work (e.g. a fit's solve, whose threads would
-    keep a later fork from happening), they have it done by the time the report is written;
-    hand them to :func:`heatmap_report` as ``workers``, for one report, and close them
-    after."""
+    importing matplotlib. Started before other work (e.g. the simulations), they have it
+    done by the time the report is written; hand them to :func:`heatmap_report` as
+    ``workers``, for one report, and close them after."""
     from fdident.analysis.workers import DEFAULT_WORKERS, SideWorkers, can_fork
 
     task = (floor_rows, (traces, peaks))

@@ -90,11 +90,6 @@ def add_parser(subparsers) -> None:
     parser.set_defaults(run=run)
 
 
-#: Side workers of the fit's heatmap report (idle while the fit solves, once they have read
-#: the floor and imported matplotlib).
-REPORT_WORKERS = 3
-
-
 def _fit_checked(*fit_args, **fit_kwargs):
     """:func:`fdident.identify.solve.fit`, then stop if a signal arrived during it: a solver
     may stop on a signal and return a failed result; do not go on from it. Module level, so
@@ -210,13 +205,13 @@ def _run_single(args, request, scheduler, say) -> int:
     def progress(iteration, cost, violation, step):
         say(f"{iteration:5d} {cost:12.6g} {violation:14.3g} {step:10.3g}")
 
-    with staged_output(args.out) as staging, _report_workers(traces, args) as side:
+    with staged_output(args.out) as staging:
         outcome = fit_request(request, _fit_checked, progress=progress,
                               log_file=staging / "fit.log", message=say, workers=args.workers,
                               scheduler=scheduler)  # fmt: skip
         if args.bootstrap and outcome.result.success:
             outcome = _bootstrap(outcome, request, args, staging, scheduler, say)
-        _write_fit_folder(outcome, traces, staging, args, side)
+        _write_fit_folder(outcome, traces, staging, args)
     result = outcome.result
     for warning in result.warnings:
         say(f"warning: {warning}")
@@ -234,19 +229,6 @@ def _run_single(args, request, scheduler, say) -> int:
         f" cost {result.initial_cost:.4g} -> {result.final_cost:.4g}; outputs in {args.out}"
     )
     return 0
-
-
-def _report_workers(traces, args):
-    """The heatmap report's side workers, forked before the solve (whose threads would keep
-    a later fork from happening): they read the noise floor and import matplotlib while it
-    runs (:func:`fdident.analysis.report.start_side_workers`); three, so that the three
-    figures drawn after the simulations are drawn at once; none with --no-heatmap. An
-    earlier fit's idle sample-map threads (in a process that fits again) are ended first."""
-    from fdident.analysis.report import start_side_workers
-    from fdident.identify.radau import stop_threads
-
-    stop_threads()
-    return start_side_workers(traces, workers=0 if args.no_heatmap else REPORT_WORKERS)
 
 
 def _bootstrap(outcome, request, args, folder, scheduler, say):
@@ -349,11 +331,10 @@ def write_float_csv(frame, path: Path, float_format: str = "%.8g") -> None:
         handle.write(os.linesep.join(lines))
 
 
-def _write_fit_folder(outcome, traces, folder, args, side=None) -> None:
+def _write_fit_folder(outcome, traces, folder, args) -> None:
     """One data set's outputs, as a single fit writes them: fit_report.md, fitted traces,
     the reading and multi-start tables if any, fitted.yaml and the heatmap report if it
-    converged (or --force); ``side``: the report's side workers if started (else the
-    report forks its own where it can)."""
+    converged (or --force)."""
     from fdident.analysis.report import heatmap_report
     from fdident.simulate import Simulator
 
@@ -377,9 +358,8 @@ def _write_fit_folder(outcome, traces, folder, args, side=None) -> None:
             # each run with its own condition (and group) after a fit with conditions
             run_params = getattr(result, "run_parameters", result.parameters)
             simulate_run = measured_run_simulator(simulator, run_params, settings.input_cutoff)
-            if side is None:
-                from fdident.identify.radau import stop_threads
+            from fdident.identify.radau import stop_threads
 
-                stop_threads()  # the solve's idle threads: the report forks its side workers
+            stop_threads()  # the solve's idle threads: the report forks its side workers
             heatmap_report(traces, result.parameters, folder / "heatmap", simulate_run,
-                           offsets=result.offsets, workers=side)  # fmt: skip
+                           offsets=result.offsets)  # fmt: skip

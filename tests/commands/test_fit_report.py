@@ -52,10 +52,9 @@ def test_the_fitted_traces_are_written_as_pandas_writes_them(tmp_path):
 
 
 def test_the_fits_side_workers_write_the_report_drawn_in_process(tmp_path, monkeypatch):
-    """Forked before the solve (floor and matplotlib while it runs), three side workers draw
-    the fit's heatmap report byte for byte as the fit's process draws it alone."""
-    from fdident.analysis import report
-    from fdident.commands import fit
+    """Forked after the solve (its idle threads ended), the side workers draw the fit's
+    heatmap report byte for byte as the fit's process draws it alone."""
+    from fdident.analysis import report, workers
 
     counts, start = [], report.start_side_workers
 
@@ -68,10 +67,10 @@ def test_the_fits_side_workers_write_the_report_drawn_in_process(tmp_path, monke
     argv = ["fit", str(DATA), "--params", str(ROOT / "configs" / "example_fit_start.yaml"),
             "--free", "A_PVO", "--quiet", "--out"]  # fmt: skip
     assert main([*argv, str(tmp_path / "side")]) == 0
-    monkeypatch.setattr(fit, "REPORT_WORKERS", 0)
+    monkeypatch.setattr(workers, "can_fork", lambda: False)
     assert main([*argv, str(tmp_path / "here")]) == 0
     forks = not os.environ.get("PYTEST_XDIST_WORKER")  # its worker runs execnet's threads
-    assert counts == [3 if forks else 0, 0]
+    assert counts == [workers.DEFAULT_WORKERS if forks else 0, 0]
     files = sorted(p.name for p in (tmp_path / "here" / "heatmap").iterdir())
     assert files == sorted(report.REPORT_FILES)
     for name in files:
