@@ -99,7 +99,7 @@ class _Compiled:
                    f"#define NE {int(elements)}\n{c_defines(tableau(stages))}"
                    f"{cls.defines}")  # fmt: skip
         driver = files("fdident").joinpath("compiled.c").read_text()
-        return {f"{cls.name}_element.c": generated_c(cls.name, merged(functions), FAST_POW),
+        return {f"{cls.name}_element.c": generated_c(cls.name, merged(functions), FAST_POW, True),
                 f"{cls.name}.c": defines + driver}  # fmt: skip
 
     def outputs(self, states: np.ndarray, x: np.ndarray, v: np.ndarray, p) -> dict:

@@ -18,6 +18,8 @@ has folds in G (no root near the path) that this form does not.
 
 from __future__ import annotations
 
+import re
+
 import casadi as ca
 import numpy as np
 
@@ -25,15 +27,21 @@ from fdident.integrate.radau import RADAU2, RADAU3_ESTIMATE, RADAU3_GAMMA0, tabl
 
 #: Prefix of generated C (:func:`generated_c`): the orifice law's (u² + w²)^(±1/4) by square
 #: roots (1 ulp from pow, a third of the cost: pow was the largest single item in profiles of
-#: the element functions). Used by the compiled simulation (fdident.compiled) and the quarter
-#: car (fdident.ride.radau_car).
+#: the element functions), and fmin/fmax (the smoothsteps' clamps) inline instead of calls
+#: into the C library, with the library's results for every argument (x86's minsd/maxsd:
+#: the second argument when the two are equal; the other argument when one is NaN). Used by
+#: the compiled simulation (fdident.compiled) and the quarter car (fdident.ride.radau_car).
 FAST_POW = """#include <math.h>
 static inline double fast_pow(double x, double y) {
   if (y == 0.25) return sqrt(sqrt(x));
   if (y == -0.75) { double r = sqrt(sqrt(x)); return 1.0 / (r * r * r); }
   return pow(x, y);
 }
+static inline double fast_fmin(double x, double y) { return (x < y || y != y) ? x : y; }
+static inline double fast_fmax(double x, double y) { return (x > y || y != y) ? x : y; }
 #define pow(x, y) fast_pow(x, y)
+#define fmin(x, y) fast_fmin(x, y)
+#define fmax(x, y) fast_fmax(x, y)
 """
 
 #: Names of the element functions, in the order :func:`sample_element` returns them.
@@ -146,9 +154,20 @@ def merged(functions) -> list[ca.Function]:
                         {"cse": True}) for f in functions]  # fmt: skip
 
 
-def generated_c(name: str, functions, prefix: str = "") -> str:
-    """The CasADi-generated C of ``functions`` (one translation unit), after ``prefix``."""
+#: CasADi's scalar helpers (casadi_fmin, casadi_fmax, casadi_sq) as generated: external
+#: functions, which gcc does not inline into a -fPIC library (another library could replace
+#: them): the quarter car's G called them 84 times per evaluation.
+_HELPER = re.compile(r"^casadi_real (casadi_(?:fmin|fmax|sq))\(", re.MULTILINE)
+
+
+def generated_c(name: str, functions, prefix: str = "", inline_helpers: bool = False) -> str:
+    """The CasADi-generated C of ``functions`` (one translation unit), after ``prefix``; with
+    ``inline_helpers``, CasADi's scalar helpers made ``static inline`` (the same operations,
+    so the same results to the last bit, without a call each)."""
     generator = ca.CodeGenerator(f"{name}.c", {"with_header": False})
     for function in functions:
         generator.add(function)
-    return prefix + generator.dump()
+    code = generator.dump()
+    if inline_helpers:
+        code = _HELPER.sub(r"static inline casadi_real \1(", code)
+    return prefix + code

@@ -235,6 +235,50 @@ static inline void lu_solve(const double *A, const int *piv, double *b) {
 }
 
 #if NSTAGES == 3
+/* lu_factor_n with the diagonal holding the inverses of the pivots, so that rlu_solve
+ * multiplies where lu_solve_n divides (its chain of n divisions was the largest single item of
+ * the transformed Newton's linear algebra); the same factors to rounding. 0 if singular. */
+static inline int rlu_factor_n(double *A, int *piv, int n) {
+  for (int k = 0; k < n; ++k) {
+    int r = k;
+    double big = fabs(A[k + n * k]);
+    for (int i = k + 1; i < n; ++i)
+      if (fabs(A[i + n * k]) > big) big = fabs(A[i + n * k]), r = i;
+    if (!(big > 0.0) || !(big < INFINITY)) return 0;
+    piv[k] = r;
+    if (r != k)
+      for (int j = 0; j < n; ++j) {
+        double t = A[k + n * j];
+        A[k + n * j] = A[r + n * j];
+        A[r + n * j] = t;
+      }
+    double q = 1.0 / A[k + n * k];
+    A[k + n * k] = q;
+    for (int i = k + 1; i < n; ++i) A[i + n * k] *= q;
+    for (int j = k + 1; j < n; ++j) {
+      double a = A[k + n * j];
+      if (a != 0.0)
+        for (int i = k + 1; i < n; ++i) A[i + n * j] -= A[i + n * k] * a;
+    }
+  }
+  return 1;
+}
+
+/* Solve A x = b in place for the NX x NX A from rlu_factor_n. */
+static inline void rlu_solve(const double *A, const int *piv, double *b) {
+  for (int k = 0; k < NX; ++k) {
+    double t = b[k];
+    b[k] = b[piv[k]];
+    b[piv[k]] = t;
+  }
+  for (int j = 0; j < NX; ++j)
+    for (int i = j + 1; i < NX; ++i) b[i] -= A[i + NX * j] * b[j];
+  for (int j = NX - 1; j >= 0; --j) {
+    b[j] *= A[j + NX * j];
+    for (int i = 0; i < j; ++i) b[i] -= A[i + NX * j] * b[j];
+  }
+}
+
 /* Dense LU with partial pivoting of the complex column-major n x n matrix Ar + i Ai (in
  * place, the diagonal holding the inverses of the pivots; pivots by |re| + |im|); 0 if
  * singular. A quarter of the real 2n x 2n work. */
@@ -298,6 +342,7 @@ static inline void clu_solve_n(const double *Ar, const double *Ai, const int *pi
     }
   }
 }
+
 #endif
 
 /* Simplified Newton with the held LU factors. Returns the norm if converged, else INFINITY
@@ -424,7 +469,7 @@ static inline void transformed_factor(Element *el, double h) {
       el->E2i[i + NX * j] = RADAU_L32 * d;
     }
   el->factorisations += 2;
-  el->e_valid = lu_factor_n(E1, el->p1, NX) && clu_factor_n(el->E2r, el->E2i, el->p2, NX);
+  el->e_valid = rlu_factor_n(E1, el->p1, NX) && clu_factor_n(el->E2r, el->E2i, el->p2, NX);
   el->h_e = h;
 }
 
@@ -453,7 +498,7 @@ static inline double transformed_newton(Element *el, double *X, const double *y,
       w2[i] = (RADAU_L22 * v2 + RADAU_L23 * v3) * inverse_h;
       w3[i] = (RADAU_L32 * v2 + RADAU_L33 * v3) * inverse_h;
     }
-    lu_solve_n(el->E1, el->p1, w1, NX);
+    rlu_solve(el->E1, el->p1, w1);
     clu_solve_n(el->E2r, el->E2i, el->p2, w2, w3, NX); /* w2 + i w3 */
     for (int i = 0; i < NX; ++i) {
       double a = w1[i], b = w2[i], c = w3[i];
@@ -480,7 +525,7 @@ static inline double transformed_solve(Element *el, double *X, const double *xin
   el->j_fresh = 0;
   if (!el->j_valid || !el->j_keep) transformed_jacobian(el, X, xin, h), el->j_fresh = 1;
   for (;;) {
-    if (!el->e_valid || el->h_e != h) transformed_factor(el, h);
+    if (!el->e_valid || !(fabs(h - el->h_e) <= 1e-12 * h)) transformed_factor(el, h);
     double r = el->e_valid ? transformed_newton(el, X, xin, h, &rate) : INFINITY;
     if (r <= el->tol) {
       el->j_keep = rate <= THETA_KEEP;
@@ -501,7 +546,7 @@ static inline double transformed_solve(Element *el, double *X, const double *xin
  * element's real system E1 = L11/h A - B (L11 = 1/gamma0): e := E1^-1 e / h, that is
  * (M(X_3) - gamma0 h dF/dy(X_3))^-1 gamma0 (h F(x_in) + sum d_i dQ_i) for the car. */
 static inline void filter_estimate(const Element *el, double *e, double h) {
-  lu_solve_n(el->E1, el->p1, e, NX);
+  rlu_solve(el->E1, el->p1, e);
   for (int i = 0; i < NX; ++i) e[i] /= h;
 }
 #endif
@@ -537,13 +582,12 @@ static inline double refreshing_newton(Element *el, double *X, const double *xin
  * theta of its length (theta > 1: extrapolated), into y. */
 static inline void collocation_state(double *y, const double *xin, const double *inc,
                                      double theta) {
-  const double c[3] = {STAGE_C1, STAGE_C2, STAGE_C3};
-  double l[3];
-  for (int j = 0; j < 3; ++j) { /* Lagrange basis of the nodes (0, c1, c2, c3) */
-    l[j] = theta / c[j];
-    for (int m = 0; m < 3; ++m)
-      if (m != j) l[j] *= (theta - c[m]) / (c[j] - c[m]);
-  }
+  /* The Lagrange basis of the nodes (0, c1, c2, c3) at theta, its denominators constants. */
+  const double d1 = 1.0 / (STAGE_C1 * (STAGE_C1 - STAGE_C2) * (STAGE_C1 - STAGE_C3));
+  const double d2 = 1.0 / (STAGE_C2 * (STAGE_C2 - STAGE_C1) * (STAGE_C2 - STAGE_C3));
+  const double d3 = 1.0 / (STAGE_C3 * (STAGE_C3 - STAGE_C1) * (STAGE_C3 - STAGE_C2));
+  const double t1 = theta - STAGE_C1, t2 = theta - STAGE_C2, t3 = theta - STAGE_C3;
+  const double l[3] = {theta * t2 * t3 * d1, theta * t1 * t3 * d2, theta * t1 * t2 * d3};
   for (int i = 0; i < NX; ++i)
     y[i] = xin[i] + l[0] * inc[i] + l[1] * inc[NX + i] + l[2] * inc[2 * NX + i];
 }

@@ -166,7 +166,7 @@ def library_sources(car, stages: int = 2) -> dict[str, str]:
                f"{tableau(stages).c_defines()}"
                f"{transformation_defines() if stages == 3 else ''}")  # fmt: skip
     driver = files("fdident.ride").joinpath("radau_car.c").read_text()
-    element = generated_c("radau_car", merged(element_functions(car, stages)), FAST_POW)
+    element = generated_c("radau_car", merged(element_functions(car, stages)), FAST_POW, True)
     return {"radau_car_element.c": element, "radau_car.c": defines + driver}
 
 
