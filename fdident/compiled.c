@@ -14,7 +14,10 @@
  * Every element is converged to max|G| <= TOLERANCE by the fit's solver (radau_element.h).
  * 2 stages (measured inputs; sine tests if chosen): NE equal elements per interval, a
  * quadratic predictor (the previous element's collocation polynomial, extrapolated to the new
- * stage times) and refreshing_newton, which keeps dG/dX while max|G| falls fast enough.
+ * stage times) and refreshing_newton, which keeps dG/dX while max|G| falls fast enough; a
+ * sine test's elements by held_newton instead: simplified Newton with the factors of an
+ * earlier element's dG/dX first, and a guess corrected by the same element's guess error in
+ * the cycle before (step's memory).
  * 3 stages (sine tests, the default): also
  *   radau_err (X, x_in, u, p, h) -> RADAU5's embedded error estimate (NX)
  * and error-controlled elements (step_control.h) solved by refreshing_newton (the
@@ -43,11 +46,68 @@ casadi_work radau_err_work;
 #endif
 
 #if NSTAGES == 2
+#ifdef SINE_INPUT
+#ifndef HELD_RATE
+#define HELD_RATE 0.001
+#endif
+/* A sine test's element (all of length h): simplified Newton with the LU factors of the last
+ * dG/dX taken (el->lu, held for elements of this length; each step must shrink max|G| KAPPA-
+ * fold), then, where that does not converge, Newton steps from the same guess that take dG/dX
+ * anew only where max|G| falls by less than REFRESH per step (as refreshing_newton), its
+ * factors held for the elements after; after MAX_STEPS, solve_element from the guess. Most
+ * elements need no new dG/dX (the sine changes little from element to element), and a guess
+ * already converged none at all. Every path ends on the same residual test. */
+static double held_newton(Element *el, double *X, const double *xin, double h) {
+  double guess[NS], g[NS];
+  memcpy(guess, X, sizeof guess);
+  if (el->lu_valid && el->h_lu == h) {
+    double previous = INFINITY, rate = 0.0;
+    for (int it = 0; it <= MAX_SIMPLIFIED; ++it) {
+      element_g(el, X, xin, h, g);
+      double r = element_norm(el, g);
+      if (it > 0 && r / previous > rate) rate = r / previous;
+      if (r <= el->tol) {
+        if (rate > HELD_RATE) el->lu_valid = 0; /* slow: the next element takes dG/dX anew */
+        return r;
+      }
+      if (!(r < KAPPA * previous) || it == MAX_SIMPLIFIED) break;
+      previous = r;
+      rlu_solve_n(el->lu, el->piv, g, NS);
+      for (int i = 0; i < NS; ++i) X[i] -= g[i];
+      ++el->simplified;
+    }
+    memcpy(X, guess, sizeof guess);
+  }
+  element_gj(el, X, xin, h, g, el->lu);
+  double r = element_norm(el, g), r_previous = INFINITY;
+  el->lu_valid = 0;
+  for (int it = 0; it < MAX_STEPS && r > el->tol && r < INFINITY; ++it) {
+    int refresh = it == 0 || r > REFRESH * r_previous;
+    if (it > 0 && refresh) element_gj(el, X, xin, h, g, el->lu);
+    if (refresh && (++el->factorisations, !(el->lu_valid = rlu_factor_n(el->lu, el->piv, NS)))) break;
+    el->h_lu = h;
+    r_previous = r;
+    rlu_solve_n(el->lu, el->piv, g, NS);
+    for (int i = 0; i < NS; ++i) X[i] -= g[i];
+    ++el->newton;
+    element_g(el, X, xin, h, g);
+    r = element_norm(el, g);
+  }
+  if (r <= el->tol) return r;
+  el->lu_valid = 0;
+  memcpy(X, guess, sizeof guess);
+  return solve_element(el, X, xin, h, 0);
+}
+#endif
+
 /* One element from x (replaced by its end state). inc holds the previous element's stage
  * increments X_i - x_in (zero at a start); its quadratic through (0, 1/3, 1), evaluated at
- * 4/3 and 2, is the first guess. Returns the element's residual. */
-static double step(Element *el, double *x, double *inc, double h) {
-  double X[NS];
+ * 4/3 and 2, is the first guess. A sine test's element also has a memory (NULL if none): the
+ * root minus that guess at the same element of the cycle before (NaN first: none yet), added
+ * to the guess. Near periodic steady state the guess's error repeats from cycle to cycle, so
+ * the guess is then mostly converged already. Returns the element's residual. */
+static double step(Element *el, double *x, double *inc, double h, double *memory) {
+  double X[NS], guess[NS];
   for (int j = 0; j < NX; ++j) {
 #ifdef SINE_INPUT
     X[j] = x[j] + inc[NX + j] - 2.0 * inc[j];
@@ -57,7 +117,19 @@ static double step(Element *el, double *x, double *inc, double h) {
     X[NX + j] = x[j] + inc[NX + j];
 #endif
   }
+#ifdef SINE_INPUT
+  memcpy(guess, X, sizeof guess);
+  if (memory && !isnan(memory[0]))
+    for (int j = 0; j < NS; ++j) X[j] += memory[j];
+  double r = held_newton(el, X, x, h);
+  if (memory) {
+    for (int j = 0; j < NS; ++j) memory[j] = X[j] - guess[j];
+    if (!(r <= TOLERANCE)) memory[0] = NAN;
+  }
+#else
+  (void)guess, (void)memory;
   double r = refreshing_newton(el, X, x, h);
+#endif
   for (int j = 0; j < NS; ++j) inc[j] = X[j] - x[j % NX];
   memcpy(x, X + NX, NX * sizeof(double));
   return r;
@@ -71,17 +143,17 @@ static double step(Element *el, double *x, double *inc, double h) {
  * Returns the largest residual of the elements finally taken. */
 #define MAX_REFINE 4
 static double refined_step(Element *el, double *x, double *inc, double tau0, double h,
-                           double *tau, int depth, long long *refined) {
+                           double *tau, int depth, long long *refined, double *memory) {
   double x_in[NX];
   memcpy(x_in, x, sizeof x_in);
   if (tau) *tau = tau0;
-  double r = step(el, x, inc, h);
+  double r = step(el, x, inc, h, memory);
   if (r <= TOLERANCE || depth >= MAX_REFINE) return r;
   ++*refined;
   memcpy(x, x_in, sizeof x_in);
   memset(inc, 0, NS * sizeof(double)); /* the predictor assumes equal elements */
-  double a = refined_step(el, x, inc, tau0, 0.5 * h, tau, depth + 1, refined);
-  double b = refined_step(el, x, inc, tau0 + 0.5 * h, 0.5 * h, tau, depth + 1, refined);
+  double a = refined_step(el, x, inc, tau0, 0.5 * h, tau, depth + 1, refined, NULL);
+  double b = refined_step(el, x, inc, tau0 + 0.5 * h, 0.5 * h, tau, depth + 1, refined, NULL);
   memset(inc, 0, NS * sizeof(double));
   return (a > b || isnan(a)) ? a : b;
 }
@@ -235,6 +307,11 @@ FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, 
   wk.hold_lu = 0; /* refreshing_newton takes a new dG/dX per element */
 #else
   (void)rtol, (void)atol, (void)max_element;
+  double *memory = (double *)malloc(sizeof(double) * NS * (size_t)points * NE);
+  if (!memory) {
+    element_free(&wk);
+    return -1;
+  }
 #endif
   for (int k = 0; k < n_runs; ++k) {
     double *grid = out + (size_t)(points + 1) * NX * k;
@@ -244,7 +321,10 @@ FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, 
     double h_next = fmin(h, max_element), h_last = h_next;
     StepControl control;
     step_control_init(&control, 4, h); /* RADAU5's estimate is O(h^4) */
-    wk.lu_valid = 0;
+#endif
+    wk.lu_valid = 0; /* each run from its own factors: results independent of the order */
+#if NSTAGES == 2
+    for (int e = 0; e < points * NE; ++e) memory[(size_t)NS * e] = NAN; /* no cycle before */
 #endif
     wk.arg[2] = u;
     memcpy(x, x0 + NX * k, sizeof x);
@@ -267,7 +347,7 @@ FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, 
 #else
         for (int e = 0; i > 0 && e < NE && worst <= TOLERANCE; ++e) {
           double r = refined_step(&wk, x, inc, ((double)(i - 1) * NE + e) * h, h, &u[2], 0,
-                                  &refined);
+                                  &refined, memory + (size_t)NS * ((i - 1) * NE + e));
           if (!(r <= worst)) worst = r; /* a NaN residual sticks */
         }
 #endif
@@ -288,7 +368,11 @@ FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, 
   }
 #if NSTAGES == 3
   refined = counts[1];
-  stats[3] += wk.simplified, stats[4] += counts[0];
+  stats[4] += counts[0];
+#endif
+  stats[3] += wk.simplified;
+#if NSTAGES == 2
+  free(memory);
 #endif
   count(&wk, refined, stats);
   element_free(&wk);
@@ -308,7 +392,7 @@ static double samples(Element *wk, double *x, double *inc, const double *u, int 
     double sample_worst = 0.0;
     for (int e = 0; e < NE && sample_worst <= TOLERANCE; ++e) {
       element_input(ue, u + NU * s, e);
-      double r = refined_step(wk, x, inc, 0.0, 1.0 / NE, NULL, 0, refined);
+      double r = refined_step(wk, x, inc, 0.0, 1.0 / NE, NULL, 0, refined, NULL);
       if (!(r <= sample_worst)) sample_worst = r;
     }
     if (out) memcpy(out + NX * s, x, NX * sizeof(double));

@@ -234,10 +234,10 @@ static inline void lu_solve(const double *A, const int *piv, double *b) {
   lu_solve_n(A, piv, b, NS);
 }
 
-#if NSTAGES == 3
-/* lu_factor_n with the diagonal holding the inverses of the pivots, so that rlu_solve
- * multiplies where lu_solve_n divides (its chain of n divisions was the largest single item of
- * the transformed Newton's linear algebra); the same factors to rounding. 0 if singular. */
+/* lu_factor_n with the diagonal holding the inverses of the pivots, so that rlu_solve_n
+ * multiplies where lu_solve_n divides (its chain of n divisions was the largest single item
+ * of the quarter car's transformed Newton); the same factors to rounding. Used by the
+ * transformed Newton and the sine tests' held factors (fdident/compiled.c). 0 if singular. */
 static inline int rlu_factor_n(double *A, int *piv, int n) {
   for (int k = 0; k < n; ++k) {
     int r = k;
@@ -264,21 +264,22 @@ static inline int rlu_factor_n(double *A, int *piv, int n) {
   return 1;
 }
 
-/* Solve A x = b in place for the NX x NX A from rlu_factor_n. */
-static inline void rlu_solve(const double *A, const int *piv, double *b) {
-  for (int k = 0; k < NX; ++k) {
+/* Solve A x = b in place for one right-hand side, A from rlu_factor_n. */
+static inline void rlu_solve_n(const double *A, const int *piv, double *b, int n) {
+  for (int k = 0; k < n; ++k) {
     double t = b[k];
     b[k] = b[piv[k]];
     b[piv[k]] = t;
   }
-  for (int j = 0; j < NX; ++j)
-    for (int i = j + 1; i < NX; ++i) b[i] -= A[i + NX * j] * b[j];
-  for (int j = NX - 1; j >= 0; --j) {
-    b[j] *= A[j + NX * j];
-    for (int i = 0; i < j; ++i) b[i] -= A[i + NX * j] * b[j];
+  for (int j = 0; j < n; ++j)
+    for (int i = j + 1; i < n; ++i) b[i] -= A[i + n * j] * b[j];
+  for (int j = n - 1; j >= 0; --j) {
+    b[j] *= A[j + n * j];
+    for (int i = 0; i < j; ++i) b[i] -= A[i + n * j] * b[j];
   }
 }
 
+#if NSTAGES == 3
 /* Dense LU with partial pivoting of the complex column-major n x n matrix Ar + i Ai (in
  * place, the diagonal holding the inverses of the pivots; pivots by |re| + |im|); 0 if
  * singular. A quarter of the real 2n x 2n work. */
@@ -498,7 +499,7 @@ static inline double transformed_newton(Element *el, double *X, const double *y,
       w2[i] = (RADAU_L22 * v2 + RADAU_L23 * v3) * inverse_h;
       w3[i] = (RADAU_L32 * v2 + RADAU_L33 * v3) * inverse_h;
     }
-    rlu_solve(el->E1, el->p1, w1);
+    rlu_solve_n(el->E1, el->p1, w1, NX);
     clu_solve_n(el->E2r, el->E2i, el->p2, w2, w3, NX); /* w2 + i w3 */
     for (int i = 0; i < NX; ++i) {
       double a = w1[i], b = w2[i], c = w3[i];
@@ -546,7 +547,7 @@ static inline double transformed_solve(Element *el, double *X, const double *xin
  * element's real system E1 = L11/h A - B (L11 = 1/gamma0): e := E1^-1 e / h, that is
  * (M(X_3) - gamma0 h dF/dy(X_3))^-1 gamma0 (h F(x_in) + sum d_i dQ_i) for the car. */
 static inline void filter_estimate(const Element *el, double *e, double h) {
-  rlu_solve(el->E1, el->p1, e);
+  rlu_solve_n(el->E1, el->p1, e, NX);
   for (int i = 0; i < NX; ++i) e[i] /= h;
 }
 #endif
