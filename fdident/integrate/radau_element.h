@@ -583,12 +583,13 @@ static inline double refreshing_newton(Element *el, double *X, const double *xin
  * theta of its length (theta > 1: extrapolated), into y. */
 static inline void collocation_state(double *y, const double *xin, const double *inc,
                                      double theta) {
-  /* The Lagrange basis of the nodes (0, c1, c2, c3) at theta, its denominators constants. */
-  const double d1 = 1.0 / (STAGE_C1 * (STAGE_C1 - STAGE_C2) * (STAGE_C1 - STAGE_C3));
-  const double d2 = 1.0 / (STAGE_C2 * (STAGE_C2 - STAGE_C1) * (STAGE_C2 - STAGE_C3));
-  const double d3 = 1.0 / (STAGE_C3 * (STAGE_C3 - STAGE_C1) * (STAGE_C3 - STAGE_C2));
-  const double t1 = theta - STAGE_C1, t2 = theta - STAGE_C2, t3 = theta - STAGE_C3;
-  const double l[3] = {theta * t2 * t3 * d1, theta * t1 * t3 * d2, theta * t1 * t2 * d3};
+  const double c[3] = {STAGE_C1, STAGE_C2, STAGE_C3};
+  double l[3];
+  for (int j = 0; j < 3; ++j) { /* Lagrange basis of the nodes (0, c1, c2, c3) */
+    l[j] = theta / c[j];
+    for (int m = 0; m < 3; ++m)
+      if (m != j) l[j] *= (theta - c[m]) / (c[j] - c[m]);
+  }
   for (int i = 0; i < NX; ++i)
     y[i] = xin[i] + l[0] * inc[i] + l[1] * inc[NX + i] + l[2] * inc[2 * NX + i];
 }
