@@ -343,7 +343,9 @@ def main() -> None:
     sim.run_plan(params, plan)
     cpu = time.process_time() - started
     steps = sim._sine_map.stats["newton_iterations"] - stats["newton_iterations"]
-    print(f"profile: {elements} elements per plan, {steps / elements:.2f} Newton steps each, "
+    held = sim._sine_map.stats["simplified_iterations"] - stats["simplified_iterations"]
+    print(f"profile: {elements} elements per plan, {steps / elements:.2f} Newton steps with a "
+          f"new dG/dX and {held / elements:.2f} with held factors each, "
           f"{cpu / elements * 1e6:.2f} us CPU per element including Python "
           f"({cpu:.3f} s CPU per plan on {sim.settings.threads} threads)")  # fmt: skip
 

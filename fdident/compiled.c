@@ -48,15 +48,16 @@ casadi_work radau_err_work;
 #if NSTAGES == 2
 #ifdef SINE_INPUT
 #ifndef HELD_RATE
-#define HELD_RATE 0.001
+#define HELD_RATE 0.001 /* (tuned on the Tab. 3 plan: 0.03 to 0.0003 within 5 % of it) */
 #endif
 /* A sine test's element (all of length h): simplified Newton with the LU factors of the last
  * dG/dX taken (el->lu, held for elements of this length; each step must shrink max|G| KAPPA-
- * fold), then, where that does not converge, Newton steps from the same guess that take dG/dX
- * anew only where max|G| falls by less than REFRESH per step (as refreshing_newton), its
- * factors held for the elements after; after MAX_STEPS, solve_element from the guess. Most
- * elements need no new dG/dX (the sine changes little from element to element), and a guess
- * already converged none at all. Every path ends on the same residual test. */
+ * fold; where one shrank it less than 1 / HELD_RATE-fold, the next element takes dG/dX anew),
+ * then, where that does not converge, Newton steps from the same guess that take dG/dX anew
+ * only where max|G| falls by less than REFRESH per step (as refreshing_newton), their factors
+ * held for the elements after; after MAX_STEPS, solve_element from the guess. Most elements
+ * need no new dG/dX (the sine changes little from element to element), and a guess already
+ * converged none at all. Every path ends on the same residual test. */
 static double held_newton(Element *el, double *X, const double *xin, double h) {
   double guess[NS], g[NS];
   memcpy(guess, X, sizeof guess);
@@ -84,7 +85,11 @@ static double held_newton(Element *el, double *X, const double *xin, double h) {
   for (int it = 0; it < MAX_STEPS && r > el->tol && r < INFINITY; ++it) {
     int refresh = it == 0 || r > REFRESH * r_previous;
     if (it > 0 && refresh) element_gj(el, X, xin, h, g, el->lu);
-    if (refresh && (++el->factorisations, !(el->lu_valid = rlu_factor_n(el->lu, el->piv, NS)))) break;
+    if (refresh) {
+      ++el->factorisations;
+      el->lu_valid = rlu_factor_n(el->lu, el->piv, NS);
+      if (!el->lu_valid) break;
+    }
     el->h_lu = h;
     r_previous = r;
     rlu_solve_n(el->lu, el->piv, g, NS);

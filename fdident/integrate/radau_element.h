@@ -343,7 +343,6 @@ static inline void clu_solve_n(const double *Ar, const double *Ai, const int *pi
     }
   }
 }
-
 #endif
 
 /* Simplified Newton with the held LU factors. Returns the norm if converged, else INFINITY
