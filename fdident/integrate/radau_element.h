@@ -234,6 +234,51 @@ static inline void lu_solve(const double *A, const int *piv, double *b) {
   lu_solve_n(A, piv, b, NS);
 }
 
+/* lu_factor_n with the diagonal holding the inverses of the pivots, so that rlu_solve_n
+ * multiplies where lu_solve_n divides (its chain of n divisions was the largest single item
+ * of the quarter car's transformed Newton); the same factors to rounding. Used by the
+ * transformed Newton and the sine tests' held factors (fdident/compiled.c). 0 if singular. */
+static inline int rlu_factor_n(double *A, int *piv, int n) {
+  for (int k = 0; k < n; ++k) {
+    int r = k;
+    double big = fabs(A[k + n * k]);
+    for (int i = k + 1; i < n; ++i)
+      if (fabs(A[i + n * k]) > big) big = fabs(A[i + n * k]), r = i;
+    if (!(big > 0.0) || !(big < INFINITY)) return 0;
+    piv[k] = r;
+    if (r != k)
+      for (int j = 0; j < n; ++j) {
+        double t = A[k + n * j];
+        A[k + n * j] = A[r + n * j];
+        A[r + n * j] = t;
+      }
+    double q = 1.0 / A[k + n * k];
+    A[k + n * k] = q;
+    for (int i = k + 1; i < n; ++i) A[i + n * k] *= q;
+    for (int j = k + 1; j < n; ++j) {
+      double a = A[k + n * j];
+      if (a != 0.0)
+        for (int i = k + 1; i < n; ++i) A[i + n * j] -= A[i + n * k] * a;
+    }
+  }
+  return 1;
+}
+
+/* Solve A x = b in place for one right-hand side, A from rlu_factor_n. */
+static inline void rlu_solve_n(const double *A, const int *piv, double *b, int n) {
+  for (int k = 0; k < n; ++k) {
+    double t = b[k];
+    b[k] = b[piv[k]];
+    b[piv[k]] = t;
+  }
+  for (int j = 0; j < n; ++j)
+    for (int i = j + 1; i < n; ++i) b[i] -= A[i + n * j] * b[j];
+  for (int j = n - 1; j >= 0; --j) {
+    b[j] *= A[j + n * j];
+    for (int i = 0; i < j; ++i) b[i] -= A[i + n * j] * b[j];
+  }
+}
+
 #if NSTAGES == 3
 /* Dense LU with partial pivoting of the complex column-major n x n matrix Ar + i Ai (in
  * place, the diagonal holding the inverses of the pivots; pivots by |re| + |im|); 0 if
@@ -424,7 +469,7 @@ static inline void transformed_factor(Element *el, double h) {
       el->E2i[i + NX * j] = RADAU_L32 * d;
     }
   el->factorisations += 2;
-  el->e_valid = lu_factor_n(E1, el->p1, NX) && clu_factor_n(el->E2r, el->E2i, el->p2, NX);
+  el->e_valid = rlu_factor_n(E1, el->p1, NX) && clu_factor_n(el->E2r, el->E2i, el->p2, NX);
   el->h_e = h;
 }
 
@@ -453,7 +498,7 @@ static inline double transformed_newton(Element *el, double *X, const double *y,
       w2[i] = (RADAU_L22 * v2 + RADAU_L23 * v3) * inverse_h;
       w3[i] = (RADAU_L32 * v2 + RADAU_L33 * v3) * inverse_h;
     }
-    lu_solve_n(el->E1, el->p1, w1, NX);
+    rlu_solve_n(el->E1, el->p1, w1, NX);
     clu_solve_n(el->E2r, el->E2i, el->p2, w2, w3, NX); /* w2 + i w3 */
     for (int i = 0; i < NX; ++i) {
       double a = w1[i], b = w2[i], c = w3[i];
@@ -480,7 +525,7 @@ static inline double transformed_solve(Element *el, double *X, const double *xin
   el->j_fresh = 0;
   if (!el->j_valid || !el->j_keep) transformed_jacobian(el, X, xin, h), el->j_fresh = 1;
   for (;;) {
-    if (!el->e_valid || el->h_e != h) transformed_factor(el, h);
+    if (!el->e_valid || !(fabs(h - el->h_e) <= 1e-12 * h)) transformed_factor(el, h);
     double r = el->e_valid ? transformed_newton(el, X, xin, h, &rate) : INFINITY;
     if (r <= el->tol) {
       el->j_keep = rate <= THETA_KEEP;
@@ -501,7 +546,7 @@ static inline double transformed_solve(Element *el, double *X, const double *xin
  * element's real system E1 = L11/h A - B (L11 = 1/gamma0): e := E1^-1 e / h, that is
  * (M(X_3) - gamma0 h dF/dy(X_3))^-1 gamma0 (h F(x_in) + sum d_i dQ_i) for the car. */
 static inline void filter_estimate(const Element *el, double *e, double h) {
-  lu_solve_n(el->E1, el->p1, e, NX);
+  rlu_solve_n(el->E1, el->p1, e, NX);
   for (int i = 0; i < NX; ++i) e[i] /= h;
 }
 #endif
