@@ -188,57 +188,11 @@ static inline double element_sum_sq(const Element *el, const double *a) {
 }
 
 /* Dense LU with partial pivoting of the column-major n x n matrix A (in place); 0 if
- * singular. */
-static inline int lu_factor_n(double *A, int *piv, int n) {
-  for (int k = 0; k < n; ++k) {
-    int r = k;
-    double big = fabs(A[k + n * k]);
-    for (int i = k + 1; i < n; ++i)
-      if (fabs(A[i + n * k]) > big) big = fabs(A[i + n * k]), r = i;
-    if (!(big > 0.0)) return 0;
-    piv[k] = r;
-    if (r != k)
-      for (int j = 0; j < n; ++j) {
-        double t = A[k + n * j];
-        A[k + n * j] = A[r + n * j];
-        A[r + n * j] = t;
-      }
-    for (int i = k + 1; i < n; ++i) A[i + n * k] /= A[k + n * k];
-    for (int j = k + 1; j < n; ++j) {
-      double a = A[k + n * j];
-      if (a != 0.0)
-        for (int i = k + 1; i < n; ++i) A[i + n * j] -= A[i + n * k] * a;
-    }
-  }
-  return 1;
-}
-
-/* Solve A x = b in place for one right-hand side, A from lu_factor_n. */
-static inline void lu_solve_n(const double *A, const int *piv, double *b, int n) {
-  for (int k = 0; k < n; ++k) {
-    double t = b[k];
-    b[k] = b[piv[k]];
-    b[piv[k]] = t;
-  }
-  for (int j = 0; j < n; ++j)
-    for (int i = j + 1; i < n; ++i) b[i] -= A[i + n * j] * b[j];
-  for (int j = n - 1; j >= 0; --j) {
-    b[j] /= A[j + n * j];
-    for (int i = 0; i < j; ++i) b[i] -= A[i + n * j] * b[j];
-  }
-}
-
-/* The same for the NS x NS stage Jacobian. */
-static inline int lu_factor(double *A, int *piv) { return lu_factor_n(A, piv, NS); }
-static inline void lu_solve(const double *A, const int *piv, double *b) {
-  lu_solve_n(A, piv, b, NS);
-}
-
-/* lu_factor_n with the diagonal holding the inverses of the pivots, so that rlu_solve_n
- * multiplies where lu_solve_n divides (its chain of n divisions was the largest single item
- * of the quarter car's transformed Newton); the same factors to rounding. Used by the
- * transformed Newton and the sine tests' held factors (fdident/compiled.c). 0 if singular. */
-static inline int rlu_factor_n(double *A, int *piv, int n) {
+ * singular or not finite. With ``inverse`` the diagonal holds the inverses of the pivots,
+ * so that the solve multiplies where it would divide (its chain of n divisions was the
+ * largest single item of the quarter car's transformed Newton): the same factors to
+ * rounding. Called with a constant ``inverse`` through the four names below. */
+static inline int lu_factor_pivots(double *A, int *piv, int n, int inverse) {
   for (int k = 0; k < n; ++k) {
     int r = k;
     double big = fabs(A[k + n * k]);
@@ -252,9 +206,13 @@ static inline int rlu_factor_n(double *A, int *piv, int n) {
         A[k + n * j] = A[r + n * j];
         A[r + n * j] = t;
       }
-    double q = 1.0 / A[k + n * k];
-    A[k + n * k] = q;
-    for (int i = k + 1; i < n; ++i) A[i + n * k] *= q;
+    if (inverse) {
+      double q = 1.0 / A[k + n * k];
+      A[k + n * k] = q;
+      for (int i = k + 1; i < n; ++i) A[i + n * k] *= q;
+    } else {
+      for (int i = k + 1; i < n; ++i) A[i + n * k] /= A[k + n * k];
+    }
     for (int j = k + 1; j < n; ++j) {
       double a = A[k + n * j];
       if (a != 0.0)
@@ -264,8 +222,10 @@ static inline int rlu_factor_n(double *A, int *piv, int n) {
   return 1;
 }
 
-/* Solve A x = b in place for one right-hand side, A from rlu_factor_n. */
-static inline void rlu_solve_n(const double *A, const int *piv, double *b, int n) {
+/* Solve A x = b in place for one right-hand side, A from lu_factor_pivots (the same
+ * ``inverse``). */
+static inline void lu_solve_pivots(const double *A, const int *piv, double *b, int n,
+                                   int inverse) {
   for (int k = 0; k < n; ++k) {
     double t = b[k];
     b[k] = b[piv[k]];
@@ -274,9 +234,33 @@ static inline void rlu_solve_n(const double *A, const int *piv, double *b, int n
   for (int j = 0; j < n; ++j)
     for (int i = j + 1; i < n; ++i) b[i] -= A[i + n * j] * b[j];
   for (int j = n - 1; j >= 0; --j) {
-    b[j] *= A[j + n * j];
+    if (inverse)
+      b[j] *= A[j + n * j];
+    else
+      b[j] /= A[j + n * j];
     for (int i = 0; i < j; ++i) b[i] -= A[i + n * j] * b[j];
   }
+}
+
+static inline int lu_factor_n(double *A, int *piv, int n) {
+  return lu_factor_pivots(A, piv, n, 0);
+}
+static inline void lu_solve_n(const double *A, const int *piv, double *b, int n) {
+  lu_solve_pivots(A, piv, b, n, 0);
+}
+/* Pivots stored inverted: the transformed Newton and the sine tests' held factors
+ * (fdident/compiled.c). */
+static inline int rlu_factor_n(double *A, int *piv, int n) {
+  return lu_factor_pivots(A, piv, n, 1);
+}
+static inline void rlu_solve_n(const double *A, const int *piv, double *b, int n) {
+  lu_solve_pivots(A, piv, b, n, 1);
+}
+
+/* The same for the NS x NS stage Jacobian. */
+static inline int lu_factor(double *A, int *piv) { return lu_factor_n(A, piv, NS); }
+static inline void lu_solve(const double *A, const int *piv, double *b) {
+  lu_solve_n(A, piv, b, NS);
 }
 
 #if NSTAGES == 3
