@@ -136,8 +136,11 @@ def scheduler_session(scheduler: Any, workers: int = 2) -> Iterator[Any]:
             # One thread per worker: the fit and the integrators are not thread-safe
             # across tasks, and one process per core is what a 2-core machine can give.
             # No memory limit: a worker paused at Dask's 80 % mark would stall a fit.
+            # The scheduler's HTTP server starts even without a dashboard, on port 8787
+            # (dask/distributed#7207): a free port instead, so that a second cluster on the
+            # machine does not warn that 8787 is taken.
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, memory_limit=0)  # fmt: skip
+                                   dashboard_address=":0", memory_limit=0)  # fmt: skip
             client = Client(cluster)
         else:
             client = Client(address, timeout=CONNECT_TIMEOUT)

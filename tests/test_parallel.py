@@ -63,6 +63,21 @@ def test_one_local_cluster_serves_several_calls_and_is_closed_after():
     assert run_tasks(triple, range(6), workers=1) == first  # serially, the same
 
 
+def test_a_local_cluster_starts_quietly_while_port_8787_is_taken():
+    """Dask's default HTTP port held (by another cluster, a notebook's dashboard): the local
+    cluster starts without the warning that pytest turns into an error."""
+    import socket
+
+    with socket.socket() as held:
+        try:
+            held.bind(("", 8787))
+            held.listen()
+        except OSError:
+            pass  # taken already: the case under test
+        with scheduler_session(LOCAL, workers=1) as client:
+            assert run_tasks(partial(mul, 2), [4], scheduler=client) == [8]
+
+
 @pytest.mark.parametrize(
     "command",
     [["qcm", "--params", str(CONFIGS / "paper_tab1.yaml")],
