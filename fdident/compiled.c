@@ -79,25 +79,9 @@ static double held_newton(Element *el, double *X, const double *xin, double h) {
     }
     memcpy(X, guess, sizeof guess);
   }
-  element_gj(el, X, xin, h, g, el->lu);
-  double r = element_norm(el, g), r_previous = INFINITY;
-  el->lu_valid = 0;
-  for (int it = 0; it < MAX_STEPS && r > el->tol && r < INFINITY; ++it) {
-    int refresh = it == 0 || r > REFRESH * r_previous;
-    if (it > 0 && refresh) element_gj(el, X, xin, h, g, el->lu);
-    if (refresh) {
-      ++el->factorisations;
-      el->lu_valid = rlu_factor_n(el->lu, el->piv, NS);
-      if (!el->lu_valid) break;
-    }
-    el->h_lu = h;
-    r_previous = r;
-    rlu_solve_n(el->lu, el->piv, g, NS);
-    for (int i = 0; i < NS; ++i) X[i] -= g[i];
-    ++el->newton;
-    element_g(el, X, xin, h, g);
-    r = element_norm(el, g);
-  }
+  /* the factors of these steps held for the elements after */
+  double r = refreshing_steps(el, X, xin, h, el->lu, el->piv, 1, &el->lu_valid);
+  el->h_lu = h;
   if (r <= el->tol) return r;
   el->lu_valid = 0;
   memcpy(X, guess, sizeof guess);

@@ -34,8 +34,9 @@
  *                       one real and one complex NX system) kept while h is unchanged. Where
  *                       it fails, again with (A, B) taken now, then (retry_unsolved) not
  *                       converged, for the driver to retry shorter, or refreshing_newton;
- *   refreshing_newton   Newton steps that refresh dG/dX only when max|G| falls by less than
- *                       REFRESH per step (MAX_STEPS), then solve_element from the guess.
+ *   refreshing_newton   refreshing_steps (Newton steps that refresh dG/dX only when max|G|
+ *                       falls by less than REFRESH per step, MAX_STEPS; also the sine tests'
+ *                       held_newton, fdident/compiled.c), then solve_element from the guess.
  *
  * C99, no compiler extensions (built with -std=c99 -pedantic-errors -Wall -Werror in the
  * tests, fdident.integrate.build); static inline functions only, so each library has its own
@@ -535,26 +536,42 @@ static inline void filter_estimate(const Element *el, double *e, double h) {
 }
 #endif
 
-/* Newton steps from the guess in X that refresh dG/dX only when the norm falls by less than
- * REFRESH per step. If MAX_STEPS do not converge, solve_element starts again from the guess:
- * the root returned meets the same test whichever path found it. */
-static inline double refreshing_newton(Element *el, double *X, const double *xin, double h) {
-  double guess[NS], g[NS], J[NS * NS];
-  int piv[NS];
-  memcpy(guess, X, sizeof guess);
+/* Newton steps from X that refresh dG/dX only when the norm falls by less than REFRESH per
+ * step (at most MAX_STEPS), its factors in J and piv (pivots stored inverted if ``inverse``,
+ * lu_factor_pivots); *factored: whether the last factorisation succeeded. Returns the norm at
+ * the last X, converged or not. */
+static inline double refreshing_steps(Element *el, double *X, const double *xin, double h,
+                                      double *J, int *piv, int inverse, int *factored) {
+  double g[NS];
   element_gj(el, X, xin, h, g, J);
   double r = element_norm(el, g), r_previous = INFINITY;
+  *factored = 0;
   for (int it = 0; it < MAX_STEPS && r > el->tol && r < INFINITY; ++it) {
     int refresh = it == 0 || r > REFRESH * r_previous;
     if (it > 0 && refresh) element_gj(el, X, xin, h, g, J);
-    if (refresh && (++el->factorisations, !lu_factor(J, piv))) break;
+    if (refresh) {
+      ++el->factorisations;
+      *factored = lu_factor_pivots(J, piv, NS, inverse);
+      if (!*factored) break;
+    }
     r_previous = r;
-    lu_solve(J, piv, g);
+    lu_solve_pivots(J, piv, g, NS, inverse);
     for (int i = 0; i < NS; ++i) X[i] -= g[i];
     ++el->newton;
     element_g(el, X, xin, h, g);
     r = element_norm(el, g);
   }
+  return r;
+}
+
+/* refreshing_steps from the guess in X, its factors dropped after. If they do not converge,
+ * solve_element starts again from the guess: the root returned meets the same test whichever
+ * path found it. */
+static inline double refreshing_newton(Element *el, double *X, const double *xin, double h) {
+  double guess[NS], J[NS * NS];
+  int piv[NS], factored;
+  memcpy(guess, X, sizeof guess);
+  double r = refreshing_steps(el, X, xin, h, J, piv, 0, &factored);
   if (r <= el->tol) return r;
   memcpy(X, guess, sizeof guess);
   return solve_element(el, X, xin, h, 0);
