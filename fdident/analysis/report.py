@@ -175,9 +175,8 @@ def heatmap_report(
     # Beside this process (where it can fork): one worker reads the noise floor and then
     # draws, the other draws; each imports matplotlib while the runs are simulated here.
     given = isinstance(workers, SideWorkers)
-    if not given:
-        started = start_side_workers(traces, peaks, workers)
-    elif workers.count and workers.floor is None:  # drawing workers: one to read the floor
+    # none given, or drawing workers given: forked (or added) here, one to read the floor
+    if not given or (workers.count and workers.floor is None):
         started = start_side_workers(traces, peaks, workers)
     else:
         started = workers
