@@ -138,16 +138,70 @@ def highpass_residuals(force: np.ndarray) -> np.ndarray:
 
     Quintic over 7 samples (interior samples only); divided by ``sqrt(1 − h₀)``,
     with h₀ the central weight of the smoother, so white noise of σ gives
-    residuals of σ.
+    residuals of σ. The numbers of ``force − scipy.signal.savgol_filter(force, 7, 5,
+    mode="interp")`` on the interior, bit for bit (:func:`savgol_coefficients`,
+    :func:`savgol_interior`), without importing ``scipy.signal`` (it imports
+    ``scipy.stats`` and ``scipy.ndimage``: 0.5-1 s of a command).
     """
-    from scipy.signal import savgol_coeffs, savgol_filter
-
     force = np.asarray(force, dtype=float)
     window, order = HIGHPASS_WINDOW, HIGHPASS_POLYORDER
-    central = float(savgol_coeffs(window, order)[window // 2])
-    smooth = savgol_filter(force, window, order, mode="interp")
+    coefficients = savgol_coefficients(window, order)
+    central = float(coefficients[window // 2])
     half = window // 2
-    return (force - smooth)[half : force.size - half] / np.sqrt(1.0 - central)
+    smooth = savgol_interior(force, coefficients)
+    return (force[half : force.size - half] - smooth) / np.sqrt(1.0 - central)
+
+
+def savgol_coefficients(window: int, order: int) -> np.ndarray:
+    """``scipy.signal.savgol_coeffs(window, order)`` (smoothing, odd ``window``, centred,
+    for a convolution), computed as it does: the least-squares solution of the Vandermonde
+    system of the flipped sample offsets by ``scipy.linalg.lstsq`` with the same cutoff."""
+    from scipy.linalg import lstsq
+
+    if window % 2 != 1 or not 0 <= order < window:
+        raise ValueError(f"an odd window above the order is needed, got {window}, {order}")
+    half = window // 2
+    offsets = np.flip(np.arange(-half, window - half, dtype=np.float64))
+    powers = np.reshape(np.arange(order + 1, dtype=np.float64), (-1, 1))
+    design = offsets**powers
+    target = np.zeros(order + 1, dtype=np.float64)
+    target[0] = 1.0  # the value itself (no derivative, unit spacing)
+    cutoff = np.finfo(np.float64).eps * max(design.shape[-1], design.shape[-2])
+    return lstsq(design, target, cond=cutoff)[0]
+
+
+def savgol_interior(values: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
+    """The convolution of ``values`` with the odd-length ``coefficients`` at the samples
+    a whole window away from either end (``len(values) − len(coefficients) + 1``), with
+    the roundings of ``scipy.ndimage.convolve1d`` (``NI_Correlate1D``): weights symmetric
+    within the double epsilon summed in pairs, outermost pair first, after the centre."""
+    values = np.asarray(values, dtype=np.float64)
+    weights = np.asarray(coefficients, dtype=np.float64)[::-1]  # convolve1d: correlate
+    size = weights.size
+    half = size // 2
+    n = values.size - size + 1
+    if size % 2 != 1 or n < 1:
+        raise ValueError(f"an odd window no longer than the record is needed, got {size}")
+
+    def at(offset: int) -> np.ndarray:  # values[i + offset] for the interior i
+        return values[half + offset : half + offset + n]
+
+    symmetric = all(abs(weights[half + k] - weights[half - k]) <= np.finfo(float).eps
+                    for k in range(1, half + 1))  # fmt: skip
+    antisymmetric = not symmetric and all(
+        abs(weights[half + k] + weights[half - k]) <= np.finfo(float).eps
+        for k in range(1, half + 1)
+    )
+    if symmetric or antisymmetric:
+        out = at(0) * weights[half]
+        for k in range(half, 0, -1):
+            pair = at(-k) + at(k) if symmetric else at(-k) - at(k)
+            out = out + pair * weights[half - k]
+        return out
+    out = at(half) * weights[size - 1]
+    for k in range(-half, half):
+        out = out + at(k) * weights[half + k]
+    return out
 
 
 def full_cycles(time: np.ndarray, frequency: float) -> int:

@@ -39,7 +39,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.stats import chi2, norm
 
 from fdident.errors import ConfigError
 from fdident.identify.conditions import parameter_of
@@ -222,6 +221,8 @@ def consistency(values, std_errors) -> dict:
         deviation, on the comparison scale), ``i2`` and ``z`` (leave-one-out deviation per
         damper; NaN for fewer than three dampers).
     """
+    from scipy.stats import chi2  # here: scipy.stats takes 0.5 s to import
+
     y, se = np.asarray(values, float), np.asarray(std_errors, float)
     m = y.size
     mean, q, tau2 = _random_effects(y, se)
@@ -258,6 +259,8 @@ def _random_effects(y: np.ndarray, se: np.ndarray) -> tuple[float, float, float]
 def z_threshold(n_tests: int, alpha: float = ALPHA) -> float:
     """|z| above which a damper is flagged: two-sided level ``alpha``, Bonferroni-corrected
     over ``n_tests`` (damper, parameter) comparisons."""
+    from scipy.stats import norm  # here: scipy.stats takes 0.5 s to import
+
     return float(norm.isf(alpha / (2 * max(n_tests, 1))))
 
 

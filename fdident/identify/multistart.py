@@ -20,7 +20,6 @@ from functools import partial
 
 import numpy as np
 import pandas as pd
-from scipy.stats import qmc
 
 from fdident.errors import FitError
 from fdident.identify.conditions import parameter_of
@@ -76,6 +75,8 @@ def _hypercube(keys, values, n, seed, spread, scaling) -> list[list[float]]:
     low, high = box.bounds()
     half = np.array([math.log(spread) if k == "log" else spread - 1.0 for k in box.kinds])
     low, high = np.maximum(low, -half), np.minimum(high, half)
+    from scipy.stats import qmc  # here: scipy.stats takes 0.5 s to import
+
     unit = qmc.LatinHypercube(d=len(keys), seed=seed).random(n)
     return [box.to_physical(low + u * (high - low)) for u in unit]
 

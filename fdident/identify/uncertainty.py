@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
+from scipy.special import stdtrit
 
 from fdident.identify.misfit import (
     ABSORBED,
@@ -380,7 +380,10 @@ def jackknife_with_shares(jac, residual, blocks) -> tuple[np.ndarray, np.ndarray
 
 
 def t_quantile(dof: int, level: float = 0.95) -> float:
-    return float(stats.t.ppf(0.5 + level / 2, dof))
+    """The two-sided ``level`` quantile of Student's t with ``dof`` degrees of freedom:
+    ``scipy.stats.t.ppf(0.5 + level / 2, dof)``, the same number (its ``_ppf`` is this
+    ``stdtrit``) without importing ``scipy.stats`` (0.5 s of a fit's start)."""
+    return float(stdtrit(dof, 0.5 + level / 2))
 
 
 def _identifiability(problem, w: np.ndarray, u: Uncertainty) -> None:

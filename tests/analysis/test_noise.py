@@ -100,3 +100,82 @@ def test_the_truncated_variance_is_scipys():
     draws = np.random.default_rng(2).normal(size=2_000_000)
     kept = draws[np.abs(draws) <= 1.5]
     assert np.var(kept) == pytest.approx(truncated_variance(1.5), rel=3e-3)
+
+
+# The high-pass without scipy.signal: the same numbers as scipy's Savitzky-Golay, bit for bit.
+
+
+@pytest.mark.parametrize(("window", "order"), [(7, 5), (5, 2), (9, 3), (11, 4), (21, 5)])
+def test_savgol_coefficients_are_scipys(window, order):
+    from scipy.signal import savgol_coeffs
+
+    from fdident.analysis.noise import savgol_coefficients
+
+    assert np.array_equal(savgol_coefficients(window, order), savgol_coeffs(window, order))
+
+
+@pytest.mark.parametrize("size", [9, 10, 60, 2001])
+def test_savgol_interior_is_scipys_filter(size):
+    from scipy.signal import savgol_filter
+
+    from fdident.analysis.noise import savgol_coefficients, savgol_interior
+
+    rng = np.random.default_rng(size)
+    values = 300.0 * np.sin(np.arange(size) / 7.0) + rng.normal(0.0, 2.5, size)
+    for window, order in [(7, 5), (5, 2), (9, 3)]:
+        half = window // 2
+        expected = savgol_filter(values, window, order, mode="interp")[half : size - half]
+        got = savgol_interior(values, savgol_coefficients(window, order))
+        assert np.array_equal(got, expected)
+
+
+@pytest.mark.parametrize("kind", ["antisymmetric", "general"])
+def test_savgol_interior_follows_ndimage_for_any_weights(kind):
+    """The antisymmetric and general paths of ndimage's correlation (each rounds in its
+    own order), against scipy.ndimage.convolve1d itself."""
+    from scipy.ndimage import convolve1d
+
+    from fdident.analysis.noise import savgol_interior
+
+    rng = np.random.default_rng(5)
+    values = rng.normal(0.0, 1.0, 500) * 1e3
+    weights = rng.normal(0.0, 1.0, 7)
+    if kind == "antisymmetric":
+        weights = np.r_[weights[:3], 0.0, -weights[:3][::-1]]
+    got = savgol_interior(values, weights)
+    assert np.array_equal(got, convolve1d(values, weights, mode="constant")[3:-3])
+
+
+def test_highpass_residuals_are_those_of_scipys_smoother():
+    from scipy.signal import savgol_coeffs, savgol_filter
+
+    from fdident.analysis.noise import HIGHPASS_POLYORDER, HIGHPASS_WINDOW, highpass_residuals
+
+    rng = np.random.default_rng(11)
+    force = 800.0 * np.sin(np.linspace(0.0, 12.0, 3000)) + rng.normal(0.0, 4.0, 3000)
+    window, order, half = HIGHPASS_WINDOW, HIGHPASS_POLYORDER, HIGHPASS_WINDOW // 2
+    central = float(savgol_coeffs(window, order)[half])
+    smooth = savgol_filter(force, window, order, mode="interp")
+    expected = (force - smooth)[half : force.size - half] / np.sqrt(1.0 - central)
+    assert np.array_equal(highpass_residuals(force), expected)
+
+
+def test_a_fit_and_its_report_import_neither_scipy_stats_nor_signal():
+    """What a fit imports (solve, covariance, batch and multi-start modules, the report) and
+    the noise weights it computes leave scipy.stats and scipy.signal out (0.5-1 s)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np\n"
+        "import fdident.commands.fit, fdident.identify.batch, fdident.identify.multistart\n"
+        "import fdident.identify.solve, fdident.identify.uncertainty, fdident.analysis.report\n"
+        "from fdident.identify.weights import displacement_sigma\n"
+        "from fdident.identify.uncertainty import t_quantile\n"
+        "displacement_sigma(np.sin(np.linspace(0, 9, 500)))\n"
+        "t_quantile(40)\n"
+        "print(sorted(m for m in ('scipy.stats', 'scipy.signal') if m in sys.modules))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)  # fmt: skip
+    assert done.stdout.strip() == "[]"

@@ -228,3 +228,14 @@ def test_default_intervals_of_adequate_fits_hold_the_truth_where_todays_wald_doe
     assert held["today"] <= 8, held
     assert held["default"] >= 11, held
     assert np.median(widths) <= 3.0, widths
+
+
+@pytest.mark.parametrize("level", [0.95, 0.9, 0.99, 0.5])
+def test_t_quantile_is_scipy_stats_t_ppf(level):
+    """Without scipy.stats, the same number as its t.ppf at every dof (bit for bit)."""
+    from scipy import stats
+
+    from fdident.identify.uncertainty import t_quantile
+
+    for dof in (1, 2, 3, 5, 9, 40, 73, 1000, 148_000):
+        assert t_quantile(dof, level) == float(stats.t.ppf(0.5 + level / 2, dof))
