@@ -345,6 +345,19 @@ def start_side_workers(traces: Traces, peaks: str = "robust", workers: Any = Non
     return SideWorkers(0)
 
 
+def read_floor_beside(workers, traces: Traces, peaks: str = "robust"):
+    """Hand the noise floor of ``traces`` (with ``peaks``) to the first of ``workers`` (the
+    :class:`~fdident.analysis.workers.SideWorkers` of :func:`drawing_workers`) now, as its
+    next task; :func:`heatmap_report` of the same ``traces`` object takes it from there
+    (the records are pickled to it: 1 MB for 74 runs). E.g. a fit reads the floor while it
+    sets up its problem (one thread), long before its report. Nothing is handed without a
+    forked worker (the report then reads the floor itself)."""
+    if workers.count and workers.floor is None:
+        ticket = workers.submit(floor_rows, traces, peaks, worker=0)
+        workers.floor = (traces, peaks, 0, ticket)
+    return workers
+
+
 def drawing_workers(count: int = 1):
     """``count`` side workers that only import matplotlib for now, forked at a command's
     start (its imports and reading then fill the second core); :func:`heatmap_report` adds

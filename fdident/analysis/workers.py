@@ -130,9 +130,10 @@ class SideWorkers:
         self.first.append(self._ticket(index) if task else None)
         return index
 
-    def add(self, first: tuple[Callable, tuple]) -> int | None:
+    def add(self, first: tuple[Callable, tuple] | None) -> int | None:
         """Fork one more worker whose first task is ``first`` (run with the memory it is
-        forked with), if workers were forked and this process still can; its index."""
+        forked with; None: none), if workers were forked and this process still can; its
+        index."""
         if not self._workers or not can_fork():
             return None
         return self._fork(first)

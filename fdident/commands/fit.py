@@ -101,7 +101,23 @@ def _fit_checked(*fit_args, **fit_kwargs):
     return result
 
 
+#: Side workers a single fit forks at its start for its heatmap report
+#: (fdident.analysis.workers): one imports matplotlib while this process imports and reads,
+#: and reads the noise floor while the problem is set up (one thread here); a second is
+#: forked after the solve to draw beside it.
+DRAWING_WORKERS = 1
+
+
 def run(args) -> int:
+    from fdident.analysis.report import drawing_workers
+
+    single = len(args.measurements) == 1 and not args.no_heatmap
+    with drawing_workers(DRAWING_WORKERS if single else 0) as side:
+        return _run(args, side)
+
+
+def _run(args, side) -> int:
+    from fdident.analysis.report import read_floor_beside
     from fdident.identify.batch import FitRequest, batch_names
     from fdident.identify.multistart import latin_hypercube_starts
     from fdident.identify.select import parse_candidates
@@ -144,7 +160,8 @@ def run(args) -> int:
                                    fit_options=options))  # fmt: skip
     if len(requests) > 1:
         return _run_batch(args, requests, scheduler, say)
-    return _run_single(args, requests[0], scheduler, say)
+    read_floor_beside(side, requests[0].traces)  # the report's, read while the fit sets up
+    return _run_single(args, requests[0], scheduler, say, side)
 
 
 def _with_conditions(folder, traces, start, args, free, per_group, model_options, say):
@@ -192,7 +209,7 @@ def _check_readings(pairs, options, per_group) -> None:
                            "(--compare-options)", location="--compare-options")  # fmt: skip
 
 
-def _run_single(args, request, scheduler, say) -> int:
+def _run_single(args, request, scheduler, say, side=None) -> int:
     from fdident.identify.batch import fit_request
     from fdident.identify.conditions import fitted_count
 
@@ -211,7 +228,7 @@ def _run_single(args, request, scheduler, say) -> int:
                               scheduler=scheduler)  # fmt: skip
         if args.bootstrap and outcome.result.success:
             outcome = _bootstrap(outcome, request, args, staging, scheduler, say)
-        _write_fit_folder(outcome, traces, staging, args)
+        _write_fit_folder(outcome, traces, staging, args, side)
     result = outcome.result
     for warning in result.warnings:
         say(f"warning: {warning}")
@@ -331,10 +348,11 @@ def write_float_csv(frame, path: Path, float_format: str = "%.8g") -> None:
         handle.write(os.linesep.join(lines))
 
 
-def _write_fit_folder(outcome, traces, folder, args) -> None:
+def _write_fit_folder(outcome, traces, folder, args, side=None) -> None:
     """One data set's outputs, as a single fit writes them: fit_report.md, fitted traces,
     the reading and multi-start tables if any, fitted.yaml and the heatmap report if it
-    converged (or --force)."""
+    converged (or --force). ``side``: the report's side workers forked at the start (one
+    reading the noise floor of ``traces``), or None (the report forks its own)."""
     from fdident.analysis.report import heatmap_report
     from fdident.simulate import Simulator
 
@@ -361,5 +379,8 @@ def _write_fit_folder(outcome, traces, folder, args) -> None:
             from fdident.identify.radau import stop_threads
 
             stop_threads()  # the solve's idle threads: the report forks its side workers
+            early = side if side is not None and side.count else None  # else: forked here
+            if early is not None:
+                early.add(None)  # a second drawing worker, beside the one that read the floor
             heatmap_report(traces, result.parameters, folder / "heatmap", simulate_run,
-                           offsets=result.offsets)  # fmt: skip
+                           offsets=result.offsets, workers=early)  # fmt: skip

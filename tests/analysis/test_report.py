@@ -226,3 +226,54 @@ def test_cli_heatmap_draws_beside_itself(tmp_path, monkeypatch):
     processes = [process for _, _, forked in seen for process in forked]
     assert all(process.exitcode == 0 for process in processes)  # each asked to stop, and did
     assert sorted(p.name for p in (tmp_path / "o").iterdir()) == sorted(REPORT_FILES)
+
+
+#: A floor handed to a worker early (read_floor_beside) and the report of those records or of
+#: others (in a fresh interpreter, which can fork).
+FLOOR_BESIDE = """
+import os, sys
+os.environ["OPENBLAS_NUM_THREADS"] = "1"
+from pathlib import Path
+import fdident.analysis.report as report
+from fdident.analysis.report import drawing_workers, floor_frame, heatmap_report
+from fdident.analysis.report import read_floor_beside
+from fdident.commands.common import measured_run_simulator
+from fdident.parameters import ParameterSet
+from fdident.rig import Traces, read_measurements
+from fdident.simulate import Simulator
+
+data, out = Path(sys.argv[1]), Path(sys.argv[2])
+traces = read_measurements(data)
+others = Traces(tuple(traces)[1:], traces.name, traces.metadata, traces.warnings)
+params = ParameterSet.default()
+simulate_run = measured_run_simulator(Simulator(), params, "auto")
+expected = {"same": floor_frame(traces), "others": floor_frame(others)}
+row = report._floor_row
+for case, records in (("same", traces), ("others", others)):
+    with drawing_workers(1) as side:
+        read_floor_beside(side, traces)
+        print(case, "workers", side.count, flush=True)
+        if case == "same":  # the floor must come from the worker: here it would fail
+            report._floor_row = None
+        got = heatmap_report(records, params, out / case, simulate_run, workers=side).floor
+        report._floor_row = row
+    print(case, "floor as expected", got.equals(expected[case]), flush=True)
+"""
+
+
+def test_a_floor_read_early_serves_the_report_of_those_records_only(tmp_path):
+    """The noise floor handed to a worker before the report (a fit's start) is the report's
+    for the same records, and is not taken for other records (the report reads theirs)."""
+    import os
+    import subprocess
+    import sys
+
+    if (os.cpu_count() or 1) < 2:
+        pytest.skip("the side workers fork only on a machine with more than one core")
+    data = Path(__file__).parents[2] / "measurements" / "example-fd-damper"
+    done = subprocess.run([sys.executable, "-c", FLOOR_BESIDE, str(data), str(tmp_path)],
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "same workers 1" in done.stdout and "others workers 1" in done.stdout
+    assert "same floor as expected True" in done.stdout
+    assert "others floor as expected True" in done.stdout

@@ -52,25 +52,27 @@ def test_the_fitted_traces_are_written_as_pandas_writes_them(tmp_path):
 
 
 def test_the_fits_side_workers_write_the_report_drawn_in_process(tmp_path, monkeypatch):
-    """Forked after the solve (its idle threads ended), the side workers draw the fit's
+    """The fit's side workers (one forked at its start, which reads the noise floor while the
+    fit sets up, and one added after the solve, its idle threads ended) draw the fit's
     heatmap report byte for byte as the fit's process draws it alone."""
     from fdident.analysis import report, workers
 
-    counts, start = [], report.start_side_workers
+    seen, draw = [], report.heatmap_report
 
     def counted(*args, **kwargs):
-        side = start(*args, **kwargs)
-        counts.append(side.count)
-        return side
+        side = kwargs.get("workers")
+        seen.append(None if side is None else (side.count, side.floor is not None))
+        return draw(*args, **kwargs)
 
-    monkeypatch.setattr(report, "start_side_workers", counted)
+    monkeypatch.setattr(report, "heatmap_report", counted)
     argv = ["fit", str(DATA), "--params", str(ROOT / "configs" / "example_fit_start.yaml"),
             "--free", "A_PVO", "--quiet", "--out"]  # fmt: skip
     assert main([*argv, str(tmp_path / "side")]) == 0
     monkeypatch.setattr(workers, "can_fork", lambda: False)
     assert main([*argv, str(tmp_path / "here")]) == 0
     forks = not os.environ.get("PYTEST_XDIST_WORKER")  # its worker runs execnet's threads
-    assert counts == [workers.DEFAULT_WORKERS if forks else 0, 0]
+    # forked: the start's worker with the floor and the one added; else the report's own
+    assert seen == [(2, True) if forks else None, None]
     files = sorted(p.name for p in (tmp_path / "here" / "heatmap").iterdir())
     assert files == sorted(report.REPORT_FILES)
     for name in files:
