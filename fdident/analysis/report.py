@@ -358,6 +358,37 @@ def read_floor_beside(workers, traces: Traces, peaks: str = "robust"):
     return workers
 
 
+def simulate_records(simulate_run: Callable[[Run], Any], traces: Traces) -> dict[str, Any]:
+    """``simulate_run(run)`` of every run of ``traces``, by run name: a side worker's first
+    task (it runs with the memory it was forked with), e.g. the report's simulations of a
+    fit started beside its covariance (:func:`with_simulations`)."""
+    return {run.name: simulate_run(run) for run in traces}
+
+
+def same_parameters(first, second) -> bool:
+    """Whether two parameter sets hold the same names and values, bit for bit."""
+    if first.keys() != second.keys():
+        return False
+    return all(np.float64(first[k]).tobytes() == np.float64(second[k]).tobytes() for k in first)
+
+
+def with_simulations(simulate_run, simulations: Mapping[str, Any]):
+    """``simulate_run`` (of :func:`fdident.commands.common.measured_run_simulator`) that
+    returns the given ``simulations`` of the runs they hold (by name; computed beside, with
+    the same parameters and inputs) and simulates the others; each run conditioned here all
+    the same (``conditioning`` lists what drove each, as ``simulate_run`` does)."""
+
+    def simulate(run):
+        if run.name not in simulations:
+            return simulate_run(run)
+        simulate_run.conditioned(run)  # recorded (the record's conditioning is kept)
+        return simulations[run.name]
+
+    simulate.conditioning = simulate_run.conditioning
+    simulate.conditioned = simulate_run.conditioned
+    return simulate
+
+
 def drawing_workers(count: int = 1):
     """``count`` side workers that only import matplotlib for now, forked at a command's
     start (its imports and reading then fill the second core); :func:`heatmap_report` adds

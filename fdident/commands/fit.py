@@ -209,7 +209,46 @@ def _check_readings(pairs, options, per_group) -> None:
                            "(--compare-options)", location="--compare-options")  # fmt: skip
 
 
+class _ReportBeside:
+    """The report's simulations of a single fit started in a side worker as soon as its last
+    solve succeeded (``fit(on_solved=...)``), while this process computes the covariance,
+    the Newton check and the fitted traces; that worker then draws beside the one that read
+    the noise floor. The report takes them only for the parameters it reports, bit for bit
+    (:func:`fdident.analysis.report.same_parameters`); else it simulates its runs itself."""
+
+    def __init__(self, side, traces, settings):
+        self.side, self.traces, self.settings = side, traces, settings
+        self.parameters = self.ticket = None
+
+    def start(self, parameters) -> None:
+        from fdident.analysis.report import simulate_records
+        from fdident.identify.radau import stop_threads
+        from fdident.simulate import Simulator
+
+        settings = self.settings
+        simulate_run = measured_run_simulator(Simulator(settings.model_options), parameters,
+                                              settings.input_cutoff)  # fmt: skip
+        stop_threads()  # the solve's idle threads: a process of one thread forks
+        index = self.side.add((simulate_records, (simulate_run, self.traces)))
+        if index is not None:
+            self.parameters, self.ticket = parameters, self.side.first[index]
+
+    def simulations(self, parameters, settings) -> dict | None:
+        """The runs simulated beside, if with these ``parameters``, model options and input
+        conditioning (``settings``)."""
+        from fdident.analysis.report import same_parameters
+
+        ours = self.settings
+        if (self.ticket is None or not same_parameters(self.parameters, parameters)
+                or settings.model_options != ours.model_options
+                or settings.input_cutoff != ours.input_cutoff):  # fmt: skip
+            return None
+        return self.side.result(self.ticket)
+
+
 def _run_single(args, request, scheduler, say, side=None) -> int:
+    from functools import partial
+
     from fdident.identify.batch import fit_request
     from fdident.identify.conditions import fitted_count
 
@@ -222,13 +261,21 @@ def _run_single(args, request, scheduler, say, side=None) -> int:
     def progress(iteration, cost, violation, step):
         say(f"{iteration:5d} {cost:12.6g} {violation:14.3g} {step:10.3g}")
 
+    # a plain fit (no readings compared, no multi-start, no conditions): its report's runs
+    # simulated beside its covariance
+    plain = not (request.candidates or request.starts or request.fit_options)
+    beside = (
+        _ReportBeside(side, traces, request.settings) if plain and side and side.count else None
+    )
+    fit_function = _fit_checked if beside is None else partial(_fit_checked,
+                                                               on_solved=beside.start)  # fmt: skip
     with staged_output(args.out) as staging:
-        outcome = fit_request(request, _fit_checked, progress=progress,
+        outcome = fit_request(request, fit_function, progress=progress,
                               log_file=staging / "fit.log", message=say, workers=args.workers,
                               scheduler=scheduler)  # fmt: skip
         if args.bootstrap and outcome.result.success:
             outcome = _bootstrap(outcome, request, args, staging, scheduler, say)
-        _write_fit_folder(outcome, traces, staging, args, side)
+        _write_fit_folder(outcome, traces, staging, args, side, beside)
     result = outcome.result
     for warning in result.warnings:
         say(f"warning: {warning}")
@@ -348,11 +395,12 @@ def write_float_csv(frame, path: Path, float_format: str = "%.8g") -> None:
         handle.write(os.linesep.join(lines))
 
 
-def _write_fit_folder(outcome, traces, folder, args, side=None) -> None:
+def _write_fit_folder(outcome, traces, folder, args, side=None, beside=None) -> None:
     """One data set's outputs, as a single fit writes them: fit_report.md, fitted traces,
     the reading and multi-start tables if any, fitted.yaml and the heatmap report if it
     converged (or --force). ``side``: the report's side workers forked at the start (one
-    reading the noise floor of ``traces``), or None (the report forks its own)."""
+    reading the noise floor of ``traces``), or None (the report forks its own); ``beside``:
+    the :class:`_ReportBeside` whose worker simulated the report's runs, if any."""
     from fdident.analysis.report import heatmap_report
     from fdident.simulate import Simulator
 
@@ -380,7 +428,14 @@ def _write_fit_folder(outcome, traces, folder, args, side=None) -> None:
 
             stop_threads()  # the solve's idle threads: the report forks its side workers
             early = side if side is not None and side.count else None  # else: forked here
-            if early is not None:
+            simulations = (
+                None if beside is None else beside.simulations(result.parameters, settings)
+            )
+            if simulations is not None:  # its worker draws beside the one that read the floor
+                from fdident.analysis.report import with_simulations
+
+                simulate_run = with_simulations(simulate_run, simulations)
+            elif early is not None and early.count < 2:
                 early.add(None)  # a second drawing worker, beside the one that read the floor
             heatmap_report(traces, result.parameters, folder / "heatmap", simulate_run,
                            offsets=result.offsets, workers=early)  # fmt: skip

@@ -37,6 +37,14 @@ WIDE_RELATIVE = 0.5
 SUSPECT_CORRELATION = 0.9
 
 
+def fitted_parameters(problem, w: np.ndarray) -> ParameterSet:
+    """The fitted parameter set at the lifted problem's point ``w``: the start with the
+    shared fitted values (:meth:`FitResult.from_solution`'s ``parameters``)."""
+    values = problem.scaling.to_physical(w[problem.index_theta])
+    return ParameterSet({**problem.start, **problem.mapping.shared(values)},
+                        source=f"fitted from {problem.start.source}")  # fmt: skip
+
+
 @dataclass
 class FitResult:
     """Fitted parameters, their statistics, and how the solver got there."""
@@ -90,10 +98,7 @@ class FitResult:
                       initial_cost, final_cost, wall_time, settings) -> FitResult:  # fmt: skip
         theta = w[problem.index_theta]
         values = problem.scaling.to_physical(theta)
-        fitted = ParameterSet(
-            {**problem.start, **problem.mapping.shared(values)},
-            source=f"fitted from {problem.start.source}",
-        )
+        fitted = fitted_parameters(problem, w)
         slope = problem.scaling.derivative(theta)
         methods = analysis.methods or {"wald": Covariance("wald", analysis.covariance_theta,
                                                           analysis.dof)}  # fmt: skip

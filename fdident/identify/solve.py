@@ -14,7 +14,7 @@ from scipy.optimize import least_squares
 from fdident.errors import ConfigError, FitError
 from fdident.identify import gauss_newton, held, weights
 from fdident.identify.problem import ShootingProblem
-from fdident.identify.result import FitResult
+from fdident.identify.result import FitResult, fitted_parameters
 from fdident.identify.uncertainty import analyse
 from fdident.model.damper import ModelOptions
 from fdident.parameters import SPECS, ParameterSet, read_yaml_mapping
@@ -197,7 +197,7 @@ def check_free(free: list[str]) -> list[str]:
 
 def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | None = None,
         progress=None, log_file: str | Path | None = None, message=None, *, conditions=None,
-        per_group=(), group_start=None) -> FitResult:  # fmt: skip
+        per_group=(), group_start=None, on_solved=None) -> FitResult:  # fmt: skip
     """Fit the free parameters to every run of ``traces`` at once.
 
     Parameters
@@ -221,6 +221,11 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
         groups), the parameters fitted once per group, and optional per-group start values
         ({group: {name: SI value}}); see :mod:`fdident.identify.conditions`. With them the
         result is a :class:`fdident.identify.groups.GroupFitResult`.
+    on_solved
+        Called with the fitted :class:`ParameterSet` (the result's ``parameters``) as soon as
+        the last solve succeeded, before the covariance, the Newton check and the fitted
+        traces (e.g. to start simulating the report's runs beside them); not with
+        ``conditions`` or ``per_group``.
     """
     settings = (settings or FitSettings()).validate()
     free = check_free(free) if free or not per_group else []
@@ -266,6 +271,8 @@ def fit(traces, start: ParameterSet, free: list[str], settings: FitSettings | No
             problem, settings, progress, say, log_file, theta0=w[problem.index_theta]
         )
         iterations += more
+    if on_solved is not None and success and mapping is None:
+        on_solved(fitted_parameters(problem, w))
     problem.bounds(w)  # the pinned first nodes, which the covariance leaves out
     analysis = analyse(problem, w)
     newton = problem.evaluate(w, jacobian=False)[2]  # largest stage residual [MPa, cm³]

@@ -277,3 +277,13 @@ def test_a_floor_read_early_serves_the_report_of_those_records_only(tmp_path):
     assert "same workers 1" in done.stdout and "others workers 1" in done.stdout
     assert "same floor as expected True" in done.stdout
     assert "others floor as expected True" in done.stdout
+
+
+def test_same_parameters_is_bit_for_bit():
+    from fdident.analysis.report import same_parameters
+
+    base = ParameterSet.default()
+    value = base["A_PVO"]
+    assert same_parameters(base, ParameterSet(dict(base)))
+    assert not same_parameters(base, base.replace(A_PVO=float(np.nextafter(value, 2 * value))))
+    assert not same_parameters({"a": 1.0}, {"a": 1.0, "b": 2.0})

@@ -78,3 +78,76 @@ def test_the_fits_side_workers_write_the_report_drawn_in_process(tmp_path, monke
     for name in files:
         side, here = (tmp_path / tree / "heatmap" / name for tree in ("side", "here"))
         assert side.read_bytes() == here.read_bytes(), name
+
+
+class _FakeSide:
+    """Side workers that record what they were handed (nothing forked)."""
+
+    count = 1
+
+    def __init__(self):
+        self.first, self.tasks = [], []
+
+    def add(self, task):
+        self.tasks.append(task)
+        self.first.append(len(self.first) + 100)
+        return len(self.first) - 1
+
+    def result(self, ticket):
+        return {"ticket": ticket}
+
+
+def test_the_report_takes_the_runs_simulated_beside_only_for_its_parameters(monkeypatch):
+    """The fit's report uses the runs simulated beside its covariance only when they were
+    simulated with the parameters, model options and input conditioning it reports (bit for
+    bit); with any of them different it simulates its runs itself."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from fdident.analysis.report import simulate_records
+    from fdident.commands.fit import _ReportBeside
+    from fdident.identify import radau
+    from fdident.identify.solve import FitSettings
+    from fdident.parameters import ParameterSet
+
+    monkeypatch.setattr(radau, "stop_threads", lambda: None)
+    traces = read_measurements(DATA)
+    settings = FitSettings()
+    fitted = ParameterSet.default().replace(A_PVO=1.234e-6)
+    side = _FakeSide()
+    beside = _ReportBeside(side, traces, settings)
+    beside.start(fitted)
+    assert side.tasks[0][0] is simulate_records and side.tasks[0][1][1] is traces
+    assert beside.simulations(fitted, settings) == {"ticket": 100}
+    assert beside.simulations(ParameterSet(dict(fitted)), settings) == {"ticket": 100}
+    off_by_one_bit = fitted.replace(A_PVO=float(np.nextafter(1.234e-6, 1.0)))
+    assert beside.simulations(off_by_one_bit, settings) is None
+    other_cutoff = replace(settings, input_cutoff=40.0)
+    assert beside.simulations(fitted, other_cutoff) is None
+    assert _ReportBeside(_FakeSide(), traces, settings).simulations(fitted, settings) is None
+
+
+def test_with_simulations_returns_those_given_and_conditions_every_run():
+    from fdident.analysis.report import with_simulations
+
+    traces = read_measurements(DATA)
+    names = list(traces.names)
+    simulated, conditioned = [], {}
+
+    def simulate_run(run):  # as measured_run_simulator's: conditioned, then simulated
+        condition(run)
+        simulated.append(run.name)
+        return f"simulated {run.name}"
+
+    def condition(run):
+        conditioned[run.name] = f"conditioned {run.name}"
+        return conditioned[run.name]
+
+    simulate_run.conditioning, simulate_run.conditioned = conditioned, condition
+    given = {name: f"beside {name}" for name in names[1:]}
+    simulate = with_simulations(simulate_run, given)
+    out = [simulate(run) for run in traces]
+    assert out == [f"simulated {names[0]}", *(f"beside {n}" for n in names[1:])]
+    assert simulated == [names[0]]
+    assert sorted(simulate.conditioning) == sorted(names) == sorted(conditioned)
