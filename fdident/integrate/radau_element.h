@@ -31,8 +31,10 @@
  *                       with I (x) A - h A_RK (x) B, (A, B) = el->jac at the end of the
  *                       element's guess, held for the elements after while Newton contracts
  *                       at least THETA_KEEP-fold per step; its factors (transformed_factor:
- *                       one real and one complex NX system) kept while h is unchanged. Where
- *                       it fails, again with (A, B) taken now, then (retry_unsolved) not
+ *                       one real and one complex system of order NX, or NX - m with the m
+ *                       rows of x' = v eliminated, SECOND_ORDER_ROWS) kept while h is
+ *                       unchanged. Where it fails, again with (A, B) taken now, then
+ *                       (retry_unsolved) not
  *                       converged, for the driver to retry shorter, or refreshing_newton;
  *   refreshing_newton   refreshing_steps (Newton steps that refresh dG/dX only when max|G|
  *                       falls by less than REFRESH per step, MAX_STEPS; also the sine tests'
@@ -52,6 +54,13 @@
 #ifndef NSTAGES
 #define NSTAGES 2
 #endif
+#ifndef SECOND_ORDER_ROWS
+#define SECOND_ORDER_ROWS 0 /* see transformed_factor */
+#endif
+#if SECOND_ORDER_ROWS < 0 || 2 * SECOND_ORDER_ROWS > NX
+#error "SECOND_ORDER_ROWS m must satisfy 0 <= 2 m <= NX"
+#endif
+#define NX_FACTORED (NX - SECOND_ORDER_ROWS) /* order of the transformed systems factored */
 #if !defined(NX) || !defined(NS)
 #error "define NX (states) and NS (NSTAGES NX stage unknowns) before including radau_element.h"
 #endif
@@ -112,9 +121,14 @@ typedef struct {
   casadi_function *jac; /* (X, x_in) -> A, B (NX x NX each) for transformed_newton, or NULL */
   double M3[NX * NX], J3[NX * NX]; /* the held A, B (if j_valid); j_fresh: taken now */
   int j_valid, j_fresh, j_keep;
-  double E1[NX * NX], E2r[NX * NX], E2i[NX * NX]; /* LU of its systems (h_e) */
+  double E1[NX * NX], E2r[NX * NX], E2i[NX * NX]; /* LU of its systems (h_e; NX_FACTORED) */
   int p1[NX], p2[NX], e_valid;
   double h_e;
+  /* With SECOND_ORDER_ROWS = m > 0: the position columns of the systems divided by their
+   * shifts (NX_FACTORED x m: real; complex), the inverse shifts h / L11, h / (L22 + i L32). */
+  double P1[NX * (SECOND_ORDER_ROWS + 1)], P2r[NX * (SECOND_ORDER_ROWS + 1)],
+      P2i[NX * (SECOND_ORDER_ROWS + 1)];
+  double q1, q2r, q2i;
   long long transformed, fallbacks; /* transformed Newton steps; elements it left */
   int retry_unsolved; /* transformed_solve: an element it does not solve returns INFINITY
                          (the driver retries it shorter) instead of refreshing_newton's root */
@@ -443,19 +457,75 @@ static inline void transformed_jacobian(Element *el, const double *X, const doub
 /* The factors of RADAU5's transformed systems for the held A, B and the element length h
  * (Hairer & Wanner IV.8, with a mass matrix): with A_RK^-1 = T L T^-1, L block diagonal
  * (L22 = L33, L23 = -L32), one real NX x NX system E1 = L11/h A - B and one complex one,
- * E2 = (L22 + i L32)/h A - B. Sets e_valid (0 if singular). */
+ * E2 = (L22 + i L32)/h A - B. Sets e_valid (0 if singular).
+ *
+ * With SECOND_ORDER_ROWS = m > 0 (#defined by the driver where it holds: the quarter car's
+ * two displacements, whose rows are those of z' = v), the first m rows of A are those of the
+ * identity and the first m rows of B those of the identity shifted by m: row i < m of
+ * E = s A - B (s the shift L11/h or (L22 + i L32)/h) reads s x_i - x_(i+m) = w_i. Then
+ * x_i = (w_i + x_(i+m)) / s is eliminated (RADAU5's M1 = M2 = m, Hairer & Wanner's second
+ * order systems): the NX_FACTORED = NX - m rows after them, with the position columns E_(.,i) / s =
+ * A_(.,i) - B_(.,i) / s (P1, P2) added to the columns i + m, are the systems factored. The
+ * same solutions to rounding, from systems of order NX_FACTORED (6 instead of 8 for the car). */
 static inline void transformed_factor(Element *el, double h) {
   double *E1 = el->E1;
-  for (int j = 0; j < NX; ++j)
-    for (int i = 0; i < NX; ++i) {
-      double d = el->M3[i + NX * j] / h, a = el->J3[i + NX * j];
-      E1[i + NX * j] = RADAU_L11 * d - a;
-      el->E2r[i + NX * j] = RADAU_L22 * d - a;
-      el->E2i[i + NX * j] = RADAU_L32 * d;
+  const int m = SECOND_ORDER_ROWS;
+  for (int j = 0; j < NX_FACTORED; ++j)
+    for (int i = 0; i < NX_FACTORED; ++i) {
+      int k = (i + m) + NX * (j + m);
+      double d = el->M3[k] / h, a = el->J3[k];
+      E1[i + NX_FACTORED * j] = RADAU_L11 * d - a;
+      el->E2r[i + NX_FACTORED * j] = RADAU_L22 * d - a;
+      el->E2i[i + NX_FACTORED * j] = RADAU_L32 * d;
     }
+#if SECOND_ORDER_ROWS > 0
+  {
+    double s2 = RADAU_L22 * RADAU_L22 + RADAU_L32 * RADAU_L32;
+    el->q1 = h / RADAU_L11, el->q2r = h * RADAU_L22 / s2, el->q2i = -h * RADAU_L32 / s2;
+    for (int c = 0; c < m; ++c)
+      for (int i = 0; i < NX_FACTORED; ++i) {
+        double a = el->M3[(i + m) + NX * c], b = el->J3[(i + m) + NX * c];
+        double p1 = a - b * el->q1, p2r = a - b * el->q2r, p2i = -b * el->q2i;
+        el->P1[i + NX_FACTORED * c] = p1, el->P2r[i + NX_FACTORED * c] = p2r, el->P2i[i + NX_FACTORED * c] = p2i;
+        E1[i + NX_FACTORED * c] += p1, el->E2r[i + NX_FACTORED * c] += p2r, el->E2i[i + NX_FACTORED * c] += p2i;
+      }
+  }
+#endif
   el->factorisations += 2;
-  el->e_valid = rlu_factor_n(E1, el->p1, NX) && clu_factor_n(el->E2r, el->E2i, el->p2, NX);
+  el->e_valid = rlu_factor_n(E1, el->p1, NX_FACTORED) && clu_factor_n(el->E2r, el->E2i, el->p2, NX_FACTORED);
   el->h_e = h;
+}
+
+/* Solve E1 x = w in place (w: NX values), E1 from transformed_factor. */
+static inline void transformed_real_solve(const Element *el, double *w) {
+#if SECOND_ORDER_ROWS > 0
+  const int m = SECOND_ORDER_ROWS;
+  for (int c = 0; c < m; ++c)
+    for (int i = 0; i < NX_FACTORED; ++i) w[m + i] -= el->P1[i + NX_FACTORED * c] * w[c];
+  rlu_solve_n(el->E1, el->p1, w + m, NX_FACTORED);
+  for (int c = 0; c < m; ++c) w[c] = (w[c] + w[c + m]) * el->q1;
+#else
+  rlu_solve_n(el->E1, el->p1, w, NX);
+#endif
+}
+
+/* Solve E2 (xr + i xi) = wr + i wi in place, E2 from transformed_factor. */
+static inline void transformed_complex_solve(const Element *el, double *wr, double *wi) {
+#if SECOND_ORDER_ROWS > 0
+  const int m = SECOND_ORDER_ROWS;
+  for (int c = 0; c < m; ++c)
+    for (int i = 0; i < NX_FACTORED; ++i) {
+      double pr = el->P2r[i + NX_FACTORED * c], pi = el->P2i[i + NX_FACTORED * c];
+      wr[m + i] -= pr * wr[c] - pi * wi[c], wi[m + i] -= pr * wi[c] + pi * wr[c];
+    }
+  clu_solve_n(el->E2r, el->E2i, el->p2, wr + m, wi + m, NX_FACTORED);
+  for (int c = 0; c < m; ++c) {
+    double ar = wr[c] + wr[c + m], ai = wi[c] + wi[c + m];
+    wr[c] = ar * el->q2r - ai * el->q2i, wi[c] = ar * el->q2i + ai * el->q2r;
+  }
+#else
+  clu_solve_n(el->E2r, el->E2i, el->p2, wr, wi, NX);
+#endif
 }
 
 /* Simplified Newton on the stages with the factored I (x) A - h A_RK (x) B
@@ -483,8 +553,8 @@ static inline double transformed_newton(Element *el, double *X, const double *y,
       w2[i] = (RADAU_L22 * v2 + RADAU_L23 * v3) * inverse_h;
       w3[i] = (RADAU_L32 * v2 + RADAU_L33 * v3) * inverse_h;
     }
-    rlu_solve_n(el->E1, el->p1, w1, NX);
-    clu_solve_n(el->E2r, el->E2i, el->p2, w2, w3, NX); /* w2 + i w3 */
+    transformed_real_solve(el, w1);
+    transformed_complex_solve(el, w2, w3); /* w2 + i w3 */
     for (int i = 0; i < NX; ++i) {
       double a = w1[i], b = w2[i], c = w3[i];
       X[i] -= RADAU_T11 * a + RADAU_T12 * b + RADAU_T13 * c;
@@ -531,7 +601,7 @@ static inline double transformed_solve(Element *el, double *X, const double *xin
  * element's real system E1 = L11/h A - B (L11 = 1/gamma0): e := E1^-1 e / h, that is
  * (M(X_3) - gamma0 h dF/dy(X_3))^-1 gamma0 (h F(x_in) + sum d_i dQ_i) for the car. */
 static inline void filter_estimate(const Element *el, double *e, double h) {
-  rlu_solve_n(el->E1, el->p1, e, NX);
+  transformed_real_solve(el, e);
   for (int i = 0; i < NX; ++i) e[i] /= h;
 }
 #endif

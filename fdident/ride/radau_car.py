@@ -158,15 +158,44 @@ def element_functions(car, stages: int = 2) -> list[ca.Function]:
     return functions
 
 
+def second_order_rows(mass, jac) -> int:
+    """The largest m with rows i < m of ``mass`` (A) those of the identity and of ``jac`` (B)
+    those of the identity shifted by m, structurally (constants in the SX expressions, for
+    every state): the equations x_i' = x_(i+m) that RADAU5's transformed systems eliminate
+    (``SECOND_ORDER_ROWS`` in ``radau_element.h``; 2 for the quarter car, its displacements).
+    0 if there are none."""
+    n = mass.shape[0]
+
+    def unit(row, column):  # row of constants, 1 at ``column``, 0 elsewhere
+        return all(
+            row[j].is_constant() and float(row[j]) == (1.0 if j == column else 0.0)
+            for j in range(n)
+        )
+
+    for m in range(n // 2, 0, -1):
+        if all(unit(mass[i, :], i) and unit(jac[i, :], i + m) for i in range(m)):
+            return m
+    return 0
+
+
+def jac_second_order_rows(jac: ca.Function) -> int:
+    """:func:`second_order_rows` of the A, B that ``car_jac`` (3 stages) computes."""
+    mass, jacobian = jac.call([ca.SX.sym(f"a{i}", jac.sparsity_in(i)) for i in range(jac.n_in())])
+    return second_order_rows(mass, jacobian)
+
+
 def library_sources(car, stages: int = 2) -> dict[str, str]:
     """C files of the quarter car's library: the generated element and outputs, the driver."""
     n_x = car.n_states
+    functions = element_functions(car, stages)
+    rows = jac_second_order_rows(functions[4]) if stages == 3 else 0
     defines = (f"#define NX {n_x}\n#define NSTAGES {stages}\n#define NS {stages * n_x}\n"
                f"#define NO {N_OUTPUTS}\n#define NEWTON_FRACTION {NEWTON_FRACTION!r}\n"
+               f"#define SECOND_ORDER_ROWS {rows}\n"
                f"{tableau(stages).c_defines()}"
                f"{transformation_defines() if stages == 3 else ''}")  # fmt: skip
     driver = files("fdident.ride").joinpath("radau_car.c").read_text()
-    element = generated_c("radau_car", merged(element_functions(car, stages)), FAST_POW, True)
+    element = generated_c("radau_car", merged(functions), FAST_POW, True)
     return {"radau_car_element.c": element, "radau_car.c": defines + driver}
 
 

@@ -11,7 +11,13 @@ from fdident.model.damper import DamperModel
 from fdident.parameters import NAMES
 from fdident.ride.config import RADAU_TOLERANCES, QuarterCarConfig, SolverSettings
 from fdident.ride.quarter_car import QuarterCar
-from fdident.ride.radau_car import element_functions, elevation_at
+from fdident.ride.radau_car import (
+    element_functions,
+    elevation_at,
+    jac_second_order_rows,
+    library_sources,
+    second_order_rows,
+)
 from fdident.ride.roads import (
     REFERENCE_SPATIAL_FREQUENCY,
     WAVINESS,
@@ -129,6 +135,28 @@ def test_the_transformed_newton_matrices_are_taken_at_the_elements_end(tab1, fd_
         )
         at_start = np.linalg.solve(m_in, f_in)
         assert np.abs(at_start - expected).max() > 1e-3 * np.abs(expected).max()
+
+
+def test_the_displacement_rows_are_eliminated_from_the_transformed_systems(fd_model):
+    """car_jac's A and B (3 stages) hold the rows of z1' = v1 and z2' = v2, so the library is
+    built with them eliminated from the transformed Newton's systems (SECOND_ORDER_ROWS 2, of
+    order 6 instead of 8); rows that are not of that form are not counted."""
+    car = QuarterCar(fd_model)
+    assert jac_second_order_rows(element_functions(car, 3)[4]) == 2
+    assert "#define SECOND_ORDER_ROWS 2\n" in library_sources(car, 3)["radau_car.c"]
+    x = ca.SX.sym("x", 4)
+    b = ca.SX(4, 4)
+    b[0, 2], b[1, 3], b[2, :], b[3, :] = 1, 1, x.T, 2 * x.T
+    assert second_order_rows(ca.SX.eye(4), b) == 2
+    b[1, 0] = x[0]  # z2' = v2 + f(z1): not a second-order row
+    assert second_order_rows(ca.SX.eye(4), b) == 0
+    b[1, 0] = 0
+    a = ca.SX.eye(4)
+    a[0, 3] = x[1]  # the storage of z1 depends on another state
+    assert second_order_rows(a, b) == 0
+    single = ca.SX(2, 2)
+    single[0, 1], single[1, :] = 1, x[:2].T
+    assert second_order_rows(ca.SX.eye(2), single) == 1
 
 
 def test_the_default_element_tolerance_follows_the_stages():
