@@ -1,11 +1,13 @@
 /* Rig tests in C: sine tests to periodic steady state, and measured inputs with pre-roll.
  *
  * Compiled by fdident.compiled with the CasADi-generated C (own translation unit) of
- *   radau_g, radau_gj  one Radau IIA element G(X; x_in, u, p, h), where u is
- *                      (amplitude [m], frequency [Hz], tau0 [-]) for a sine test (SINE_INPUT
- *                      defined; fdident.integrate.elements.sine_element) or the fit's element
- *                      input, made from a sample's inputs by element_input (sample_input.h;
- *                      fdident.integrate.elements.sample_element),
+ *   radau_g, radau_gj  one Radau IIA element G(X; x_in, u, p, h), where u is, for a sine test
+ *                      (SINE_INPUT defined; fdident.integrate.elements.sine_element), the
+ *                      frequency [Hz] and the sine's displacement [m] and velocity [m/s] at the
+ *                      element's start and stage times (sine_input, once per element, from
+ *                      sin and cos tabulated once per output grid: sine_phases), or the fit's
+ *                      element input, made from a sample's inputs by element_input
+ *                      (sample_input.h; fdident.integrate.elements.sample_element),
  *   rig_force (state, x, v, p) -> force [N] (Eq. 21),
  *   rig_outputs (state, x, v, p) -> the model's NY outputs (DamperModel.outputs),
  * with #defines NX, NSTAGES, NS = NSTAGES NX, NY (outputs), N_ELEMENT_INPUTS (size of u), NE
@@ -33,6 +35,57 @@
 #endif
 
 #define MAX_NEWTON 100
+
+/* A sine test x = a sin 2 pi tau, v = 2 pi f a cos 2 pi tau, and its element input (used with
+ * SINE_INPUT only). */
+typedef struct {
+  double amplitude, frequency;
+  double u[N_ELEMENT_INPUTS]; /* the element's input (Element.arg[2]) */
+} Sine;
+
+#ifdef SINE_INPUT
+#define TWO_PI 6.283185307179586
+#define N_TIMES (NSTAGES + 1) /* an element's start and its stage times */
+#if N_ELEMENT_INPUTS != 1 + 2 * N_TIMES
+#error "a sine element's input is its frequency and x, v at its start and stage times"
+#endif
+
+/* sin and cos of the element's phases 2 pi tau0, 2 pi (tau0 + c_i h) into sc (2 N_TIMES), in
+ * the order of operations of fdident.integrate.elements.sine_input. */
+static void element_phases(double *sc, double tau0, double h) {
+#if NSTAGES == 2
+  const double c[NSTAGES] = {STAGE_C1, STAGE_C2};
+#else
+  const double c[NSTAGES] = {STAGE_C1, STAGE_C2, STAGE_C3};
+#endif
+  double phase = TWO_PI * tau0;
+  sc[0] = sin(phase), sc[1] = cos(phase);
+  for (int i = 0; i < NSTAGES; ++i) {
+    phase = TWO_PI * (tau0 + c[i] * h);
+    sc[2 + 2 * i] = sin(phase), sc[3 + 2 * i] = cos(phase);
+  }
+}
+
+/* The element input from its phases' sin and cos (element_phases). */
+static void sine_input(Sine *sine, const double *sc) {
+  const double a = sine->amplitude, speed = TWO_PI * sine->frequency * a;
+  sine->u[0] = sine->frequency;
+  for (int k = 0; k < N_TIMES; ++k) sine->u[1 + 2 * k] = a * sc[2 * k];
+  for (int k = 0; k < N_TIMES; ++k) sine->u[2 + 2 * k] = speed * sc[2 * k + 1];
+}
+
+/* The phases of the elements of one cycle of `points` output intervals of NE elements each
+ * (element e from tau0 = e h, h = 1 / (points NE)), 2 N_TIMES per element, as sine_runs
+ * takes them (the same for every run on that grid). */
+FDIDENT_EXPORT void sine_phases(int points, double *table) {
+  const double h = 1.0 / ((double)points * NE);
+  for (int i = 1; i <= points; ++i)
+    for (int e = 0; e < NE; ++e) {
+      int element = (i - 1) * NE + e;
+      element_phases(table + (size_t)2 * N_TIMES * element, ((double)(i - 1) * NE + e) * h, h);
+    }
+}
+#endif
 
 casadi_function radau_g, radau_gj, rig_force, rig_outputs;
 casadi_work radau_g_work, radau_gj_work, rig_force_work, rig_outputs_work;
@@ -124,25 +177,34 @@ static double step(Element *el, double *x, double *inc, double h, double *memory
   return r;
 }
 
-/* An element of length h from tau0 (written to *tau if tau is not NULL: the sine input's
- * element start) that, if it does not converge, is replaced by two of half the length,
+/* An element of length h from tau0 (for a sine test, sine is not NULL: its input is set from
+ * the element's phases, tabulated in `phases` or, if NULL, computed here) that, if it does
+ * not converge, is replaced by two of half the length,
  * recursively up to MAX_REFINE times: where the step is too long for a root to exist (a valve
  * law's fold), the discretisation is refined there instead of failing (at worst 31 elements
  * are tried, each with solve_element's restarts). stats[2] counts the elements refined.
  * Returns the largest residual of the elements finally taken. */
 #define MAX_REFINE 4
 static double refined_step(Element *el, double *x, double *inc, double tau0, double h,
-                           double *tau, int depth, long long *refined, double *memory) {
+                           Sine *sine, const double *phases, int depth, long long *refined,
+                           double *memory) {
   double x_in[NX];
   memcpy(x_in, x, sizeof x_in);
-  if (tau) *tau = tau0;
+#ifdef SINE_INPUT
+  double sc[2 * N_TIMES];
+  if (!phases) element_phases(sc, tau0, h), phases = sc;
+  sine_input(sine, phases);
+#else
+  (void)sine, (void)phases;
+#endif
   double r = step(el, x, inc, h, memory);
   if (r <= TOLERANCE || depth >= MAX_REFINE) return r;
   ++*refined;
   memcpy(x, x_in, sizeof x_in);
   memset(inc, 0, NS * sizeof(double)); /* the predictor assumes equal elements */
-  double a = refined_step(el, x, inc, tau0, 0.5 * h, tau, depth + 1, refined, NULL);
-  double b = refined_step(el, x, inc, tau0 + 0.5 * h, 0.5 * h, tau, depth + 1, refined, NULL);
+  double a = refined_step(el, x, inc, tau0, 0.5 * h, sine, NULL, depth + 1, refined, NULL);
+  double b = refined_step(el, x, inc, tau0 + 0.5 * h, 0.5 * h, sine, NULL, depth + 1, refined,
+                          NULL);
   memset(inc, 0, NS * sizeof(double));
   return (a > b || isnan(a)) ? a : b;
 }
@@ -211,8 +273,9 @@ FDIDENT_EXPORT int outputs_at(int n, const double *states, const double *x, cons
  * += restarts, stats[2] += refined (2 stages) or rejected (3 stages) elements; with 3 stages
  * also stats[3] += simplified-Newton steps, stats[4] += accepted elements. With 2 stages the
  * elements are NE equal ones per output interval; with 3 stages they are error-controlled
- * (rtol, atol on the scaled states), at most one output interval long. Returns 0, or -1 if
- * out of memory. */
+ * (rtol, atol on the scaled states), at most one output interval long. `phases`: with 2
+ * stages, the table sine_phases(points) (or NULL: each element's phases computed as it is
+ * taken; the same numbers); not used with 3 stages. Returns 0, or -1 if out of memory. */
 #if NSTAGES == 3
 /* The 3-stage element from x over h (x replaced by its end state if accepted), from the
  * stage guess in X. Returns its weighted error norm (RADAU5's estimate, weights
@@ -245,17 +308,18 @@ static double controlled_element(Element *el, double *X, double *x, double h, do
  * residual of the elements taken; counts[0] += accepted, counts[1] += rejected. */
 static double controlled_cycle(Element *el, StepControl *control, double *x, double *inc,
                                double *h, double *h_last, int points, double h_max,
-                               double *tau_arg, double rtol, double atol, double *grid,
+                               Sine *sine, double rtol, double atol, double *grid,
                                long long *counts) {
   const double h_min = 1e-6 / points;
-  double tau = 0.0, worst = 0.0, X[NS];
+  double tau = 0.0, worst = 0.0, X[NS], sc[2 * N_TIMES];
   int next = 1; /* the next output point to fill */
   memcpy(grid, x, NX * sizeof(double));
   while (tau < 1.0) {
     double left = 1.0 - tau, step = *h;
     if (*h >= left * (1.0 - 1e-9)) step = left;   /* finish the cycle */
     else if (*h > 0.5 * left) step = 0.5 * left; /* two equal pieces, not a sliver */
-    *tau_arg = tau;
+    element_phases(sc, tau, step);
+    sine_input(sine, sc);
     predict_stages(X, x, inc, step, *h_last);
     double r, err = controlled_element(el, X, x, step, rtol, atol, &r);
     if (!(err <= 1.0) && step > h_min) { /* too long (or not converged): shorten, retry */
@@ -284,8 +348,8 @@ static double controlled_cycle(Element *el, StepControl *control, double *x, dou
 
 FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, const double *x0,
               const double *p, int points, int max_cycles, double steady, double rtol,
-              double atol, double max_element, double *out, int *cycles, double *change, double *residual,
-              long long *stats) {
+              double atol, double max_element, const double *phases, double *out, int *cycles,
+              double *change, double *residual, long long *stats) {
   Element wk;
   if (rig_element(&wk, p) != 0) return -1;
   const double h = 1.0 / ((double)points * NE); /* element length [cycles] */
@@ -294,6 +358,7 @@ FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, 
 #if NSTAGES == 3
   long long counts[2] = {0, 0}; /* accepted, rejected elements */
   wk.hold_lu = 0; /* refreshing_newton takes a new dG/dX per element */
+  (void)phases;
 #else
   (void)rtol, (void)atol, (void)max_element;
   double *memory = (double *)malloc(sizeof(double) * NS * (size_t)points * NE);
@@ -304,7 +369,9 @@ FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, 
 #endif
   for (int k = 0; k < n_runs; ++k) {
     double *grid = out + (size_t)(points + 1) * NX * k;
-    double x[NX], inc[NS], u[3] = {amp[k], freq[k], 0.0};
+    double x[NX], inc[NS];
+    Sine sine;
+    sine.amplitude = amp[k], sine.frequency = freq[k];
     double previous[2] = {0.0, 0.0}, worst = 0.0;
 #if NSTAGES == 3
     double h_next = fmin(h, max_element), h_last = h_next;
@@ -315,7 +382,7 @@ FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, 
 #if NSTAGES == 2
     for (int e = 0; e < points * NE; ++e) memory[(size_t)NS * e] = NAN; /* no cycle before */
 #endif
-    wk.arg[2] = u;
+    wk.arg[2] = sine.u;
     memcpy(x, x0 + NX * k, sizeof x);
     memset(inc, 0, sizeof inc);
     change[k] = INFINITY;
@@ -328,15 +395,17 @@ FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, 
 #if NSTAGES == 3
         if (i == 0) {
           double r = controlled_cycle(&wk, &control, x, inc, &h_next, &h_last, points,
-                                      max_element, &u[2], rtol, atol, grid, counts);
+                                      max_element, &sine, rtol, atol, grid, counts);
           if (!(r <= worst)) worst = r;
           if (!(worst <= TOLERANCE)) break;
         }
         memcpy(x, grid + NX * i, sizeof x); /* the end of the cycle at i = points */
 #else
         for (int e = 0; i > 0 && e < NE && worst <= TOLERANCE; ++e) {
-          double r = refined_step(&wk, x, inc, ((double)(i - 1) * NE + e) * h, h, &u[2], 0,
-                                  &refined, memory + (size_t)NS * ((i - 1) * NE + e));
+          const int element = (i - 1) * NE + e;
+          double r = refined_step(&wk, x, inc, ((double)(i - 1) * NE + e) * h, h, &sine,
+                                  phases ? phases + (size_t)2 * N_TIMES * element : NULL, 0,
+                                  &refined, memory + (size_t)NS * element);
           if (!(r <= worst)) worst = r; /* a NaN residual sticks */
         }
 #endif
@@ -381,7 +450,7 @@ static double samples(Element *wk, double *x, double *inc, const double *u, int 
     double sample_worst = 0.0;
     for (int e = 0; e < NE && sample_worst <= TOLERANCE; ++e) {
       element_input(ue, u + NU * s, e);
-      double r = refined_step(wk, x, inc, 0.0, 1.0 / NE, NULL, 0, refined, NULL);
+      double r = refined_step(wk, x, inc, 0.0, 1.0 / NE, NULL, NULL, 0, refined, NULL);
       if (!(r <= sample_worst)) sample_worst = r;
     }
     if (out) memcpy(out + NX * s, x, NX * sizeof(double));

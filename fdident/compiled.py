@@ -9,7 +9,9 @@ Two simulations, each compiled once per model and cached
   midpoint), ``elements`` per sample;
 - :class:`SineMap`, sine tests x(t) = a·sin(2πft) to periodic steady state, in normalised time
   τ = f·t, ``elements`` per output interval, with the analytic displacement and velocity at
-  the stage times τ₀ + c_i·h (c = 1/3, 1); or, with ``stages=3``, order-5 elements whose
+  the stage times τ₀ + c_i·h (c = 1/3, 1) as the element's input (their sin and cos
+  tabulated once per output grid, :meth:`SineMap.phases`); or, with ``stages=3``, order-5
+  elements whose
   lengths RADAU5's embedded estimate sets (dense output between output points). As in the
   fit's map the balances are collocated in conservation form; with a moving piston the stored
   volume also changes through x:
@@ -206,6 +208,17 @@ class SineMap(_Compiled):
     def _element_functions(model: DamperModel, stages: int = 2) -> list[ca.Function]:
         return sine_element(model, stages)
 
+    def phases(self, points: int) -> np.ndarray:
+        """sin and cos of 2πτ at the start and stage times of each element of a cycle of
+        ``points`` output intervals (2 stages; C's ``sine_phases``), computed once per grid:
+        (points·elements, 2·(stages + 1))."""
+        tables = self.__dict__.setdefault("_phases", {})
+        if points not in tables:
+            table = np.empty((points * self.elements, 2 * (self.stages + 1)))
+            self._lib.sine_phases(ctypes.c_int(points), _pointer(table))
+            tables[points] = table
+        return tables[points]
+
     def run(self, amplitudes, frequencies, x0: np.ndarray, p, points: int, max_cycles: int,
             steady_tolerance: float, rtol: float = 1e-6, atol: float = 1e-8,
             max_element: float = 1.0, outputs: bool = False) -> SineRuns:  # fmt: skip
@@ -250,6 +263,7 @@ class SineMap(_Compiled):
         sin_phase, cos_phase = np.sin(phase), np.cos(phase)
         pending = iter(range(n))
         lock = threading.Lock()
+        phases = _pointer(self.phases(points)) if self.stages == 2 else None
 
         def worker(i):
             out = np.empty((points + 1, self.n_x))
@@ -265,7 +279,7 @@ class SineMap(_Compiled):
                     ctypes.c_int(1), _pointer(a), _pointer(f), _pointer(x), _pointer(p),
                     ctypes.c_int(points), ctypes.c_int(max_cycles),
                     ctypes.c_double(steady_tolerance), ctypes.c_double(rtol),
-                    ctypes.c_double(atol), ctypes.c_double(max_element),
+                    ctypes.c_double(atol), ctypes.c_double(max_element), phases,
                     _pointer(out), c.ctypes.data_as(_INT_P),
                     _pointer(d), _pointer(r), stats[i].ctypes.data_as(_LONG_P),
                 )  # fmt: skip

@@ -4,8 +4,14 @@ tests/test_simulate.py (the same runs, the same tolerances as before)."""
 
 from __future__ import annotations
 
+import ctypes
+import math
+
+import numpy as np
 import pytest
 
+from fdident.compiled import _pointer
+from fdident.integrate.elements import sine_input
 from fdident.plan import SineRun
 from fdident.simulate import SimulationSettings, Simulator
 
@@ -39,3 +45,54 @@ def test_sine_elements_take_few_new_jacobians_and_less_work_once_periodic(tab1, 
     first = sum(one.values())
     later = (sum(four.values()) - sum(two.values())) / 2  # cycles 3 and 4, each
     assert later < 0.7 * first
+
+
+def test_tabulated_phases_are_the_sine_at_each_elements_start_and_stage_times(tab1):
+    """The C driver's table (sine_phases) holds sin and cos of 2π·τ at each element's start
+    τ₀ = e·h and stage times τ₀ + c_i·h, formed in the order of operations of
+    fdident.integrate.elements.sine_input: the element input is then the sine the element
+    evaluated itself before, to the last bit."""
+    sim = Simulator(settings=SimulationSettings(threads=1))
+    sine_map, points = sim._sine_map, 400
+    table = sine_map.phases(points)
+    elements = points * sim.settings.elements_per_point
+    assert table.shape == (elements, 6)
+    h = 1.0 / elements
+    for e in (0, 1, 2, 399, 400, 555, elements - 1):
+        tau0 = float(e) * h
+        amplitude, frequency = 0.013, 7.0
+        u = sine_input(amplitude, frequency, tau0, h)
+        speed = 2 * np.pi * frequency * amplitude
+        expected = []
+        for tau in (tau0, tau0 + (1.0 / 3.0) * h, tau0 + h):
+            expected += [math.sin(2 * np.pi * tau), math.cos(2 * np.pi * tau)]
+        assert np.array_equal(table[e], expected)
+        assert u[0] == frequency
+        assert np.array_equal(u[1::2], amplitude * table[e, 0::2])
+        assert np.array_equal(u[2::2], speed * table[e, 1::2])
+
+
+def test_sine_tests_from_tabulated_or_computed_phases_are_the_same_to_the_last_bit(tab1):
+    """sine_runs with the table of phases and with none (each element's phases computed as it
+    is taken, as refined elements are): the same states, cycles and residuals."""
+    sim = Simulator(settings=SimulationSettings(threads=1))
+    sine_map, points = sim._sine_map, 400
+    lib, x0 = sine_map._lib, sim.model.initial_state(tab1)
+    p = np.ascontiguousarray(tab1.vector(), dtype=float)
+    runs = []
+    for phases in (sine_map.phases(points), None):
+        out = np.empty((points + 1, sim.model.n_states))
+        cycles, change, residual = np.zeros(1, dtype=np.intc), np.empty(1), np.empty(1)
+        stats = np.zeros(5, dtype=np.int64)
+        status = lib.sine_runs(
+            ctypes.c_int(1), _pointer(np.array([0.02])), _pointer(np.array([6.0])),
+            _pointer(np.ascontiguousarray(x0)), _pointer(p), ctypes.c_int(points),
+            ctypes.c_int(3), ctypes.c_double(0.0), ctypes.c_double(1e-6), ctypes.c_double(1e-8),
+            ctypes.c_double(1.0), None if phases is None else _pointer(phases), _pointer(out),
+            cycles.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), _pointer(change),
+            _pointer(residual), stats.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)),
+        )  # fmt: skip
+        assert status == 0 and cycles[0] == 3 and residual[0] <= 1e-10
+        runs.append((out, stats))
+    assert np.array_equal(runs[0][0], runs[1][0])
+    assert np.array_equal(runs[0][1], runs[1][1])

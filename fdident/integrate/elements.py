@@ -82,9 +82,12 @@ def sine_element(model, stages: int = 2) -> list[ca.Function]:
     """G and (G, ∂G/∂X) of one element of a sine test x(t) = a·sin(2πft), ``stages`` stages;
     with 3 stages also the embedded error estimate ``radau_err`` (RADAU5's).
 
-    The input is u = (amplitude [m], frequency [Hz], τ₀): time is normalised, τ = f·t, τ₀ is
-    the element's start, and the displacement and velocity are the analytic sine at the stage
-    times τ₀ + c_i·h. With a moving piston the stored volume also changes through x:
+    Time is normalised, τ = f·t. The input is u = (f [Hz], x₀, v₀, x₁, v₁, …, x_s, v_s): the
+    frequency, then the displacement [m] and velocity [m/s] of the sine at the element's start
+    τ₀ (x₀, v₀) and at its stage times τ₀ + c_i·h (:func:`sine_input` gives them from the
+    amplitude, the frequency, τ₀ and h, as the C driver does once per element: the sine is
+    then not evaluated again at every Newton step). With a moving piston the stored volume
+    also changes through x:
 
         G_i = M⁻¹·(Q(X_i, x_i) − Q(x_in, x₀) − (h/f)·Σ_j a_ij·[b(X_j, x_j, v_j) + ∂Q/∂x·v_j]),
 
@@ -96,12 +99,11 @@ def sine_element(model, stages: int = 2) -> list[ca.Function]:
     """
     m, n_x, table = model, model.n_states, tableau(stages)
     stages_, x_in = ca.SX.sym("X", stages * n_x), ca.SX.sym("x_in", n_x)
-    u, p, h = ca.SX.sym("u", 3), m.p, ca.SX.sym("h")
-    amplitude, frequency, tau0 = u[0], u[1], u[2]
-    omega = 2 * np.pi
+    u, p, h = ca.SX.sym("u", 3 + 2 * stages), m.p, ca.SX.sym("h")
+    frequency = u[0]
 
-    def displacement(tau):  # x [m] and v [m/s] at normalised time τ
-        return amplitude * ca.sin(omega * tau), omega * frequency * amplitude * ca.cos(omega * tau)
+    def displacement(k):  # x [m] and v [m/s] at the start (k = 0) or at stage k
+        return u[1 + 2 * k], u[2 + 2 * k]
 
     dq_dx = ca.jacobian(m.storage(m.state, m.displacement, p), m.displacement)
 
@@ -110,12 +112,12 @@ def sine_element(model, stages: int = 2) -> list[ca.Function]:
         return (m.flux(state, xi, vi, p) + q_x * vi) / frequency
 
     stage = [stages_[i * n_x : (i + 1) * n_x] for i in range(stages)]
-    x0, v0 = displacement(tau0)
+    x0, v0 = displacement(0)
     q_in = m.storage(x_in, x0, p)
     scale = ca.jacobian(q_in, x_in)
     stored, rates = [], []
     for i in range(stages):
-        xi, vi = displacement(tau0 + table.c[i] * h)
+        xi, vi = displacement(1 + i)
         stored.append(m.storage(stage[i], xi, p))
         rates.append(rate(stage[i], xi, vi))  # per unit τ
     a = table.a
@@ -140,6 +142,18 @@ def sine_element(model, stages: int = 2) -> list[ca.Function]:
         filter_ = scale - gamma * h * ca.jacobian(rate_in, x_in)
         functions.append(ca.Function("radau_err", args, [ca.solve(filter_, gamma * combination)]))
     return functions
+
+
+def sine_input(amplitude, frequency, tau0, h, stages: int = 2) -> list:
+    """The input u of :func:`sine_element` for the element of length h from τ₀ of the sine
+    x = a·sin 2πτ, v = 2πf·a·cos 2πτ: [f, x(τ₀), v(τ₀), x(τ₀ + c₁h), v(τ₀ + c₁h), …], each
+    phase formed as 2π·(τ₀ + c_i·h) (the C driver's ``element_phases``, in the same order of
+    operations). Works on numbers and on CasADi symbols."""
+    omega, speed = 2 * np.pi, 2 * np.pi * frequency * amplitude
+    u = [frequency]
+    for tau in [tau0, *[tau0 + c * h for c in tableau(stages).c]]:
+        u += [amplitude * ca.sin(omega * tau), speed * ca.cos(omega * tau)]
+    return u
 
 
 def merged(functions) -> list[ca.Function]:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from fdident.integrate.build import c_compiler, shared_library
-from fdident.integrate.elements import FAST_POW, generated_c, merged, sine_element
+from fdident.integrate.elements import FAST_POW, generated_c, merged, sine_element, sine_input
 from fdident.model.damper import DamperModel
 from fdident.parameters import ParameterSet
 
@@ -26,7 +26,8 @@ def test_merged_functions_compute_the_same_values_in_fewer_operations():
         assert fewer.n_instructions() < original.n_instructions()
         for _ in range(5):
             stages = np.concatenate([x, x]) * (1.0 + 0.01 * rng.standard_normal(2 * x.size))
-            args = [stages, x, [0.02, 6.0, rng.uniform()], params.vector(), 0.5 / 400]
+            u = sine_input(0.02, 6.0, rng.uniform(), 0.5 / 400)
+            args = [stages, x, u, params.vector(), 0.5 / 400]
             for a, b in zip(original.call(args), fewer.call(args), strict=True):
                 assert np.array_equal(np.asarray(a), np.asarray(b))  # to the last bit
 
