@@ -36,18 +36,31 @@
 
 #define MAX_NEWTON 100
 
+casadi_function radau_g, radau_gj, rig_force, rig_outputs;
+casadi_work radau_g_work, radau_gj_work, rig_force_work, rig_outputs_work;
+#ifdef SINE_INPUT
+casadi_function radau_in;
+casadi_work radau_in_work;
+#endif
+#if NSTAGES == 3
+casadi_function radau_err;
+casadi_work radau_err_work;
+#endif
+
 /* A sine test x = a sin 2 pi tau, v = 2 pi f a cos 2 pi tau, and its element input (used with
  * SINE_INPUT only). */
 typedef struct {
   double amplitude, frequency;
   double u[N_ELEMENT_INPUTS]; /* the element's input (Element.arg[2]) */
+  double tau;                 /* the element's start [cycles] (Element.time) */
+  Element *el;
 } Sine;
 
 #ifdef SINE_INPUT
 #define TWO_PI 6.283185307179586
 #define N_TIMES (NSTAGES + 1) /* an element's start and its stage times */
-#if N_ELEMENT_INPUTS != 1 + 2 * N_TIMES
-#error "a sine element's input is its frequency and x, v at its start and stage times"
+#if N_ELEMENT_INPUTS < 1 + 2 * N_TIMES + NX
+#error "a sine element's input: its frequency, x and v at its start and stage times, then radau_in's"
 #endif
 
 /* sin and cos of the element's phases 2 pi tau0, 2 pi (tau0 + c_i h) into sc (2 N_TIMES), in
@@ -66,12 +79,27 @@ static void element_phases(double *sc, double tau0, double h) {
   }
 }
 
-/* The element input from its phases' sin and cos (element_phases). */
-static void sine_input(Sine *sine, const double *sc) {
+/* The element input of the element from x_in, from its phases' sin and cos (element_phases):
+ * the sine's part, then radau_in's (the storage at the start, and its Jacobian's entries that
+ * are not constant), which reads the sine's displacement at the start. */
+static void sine_input(Sine *sine, const double *sc, const double *x_in) {
   const double a = sine->amplitude, speed = TWO_PI * sine->frequency * a;
   sine->u[0] = sine->frequency;
   for (int k = 0; k < N_TIMES; ++k) sine->u[1 + 2 * k] = a * sc[2 * k];
   for (int k = 0; k < N_TIMES; ++k) sine->u[2 + 2 * k] = speed * sc[2 * k + 1];
+  const casadi_real *arg[3];
+  casadi_real *res[1];
+  arg[0] = x_in, arg[1] = sine->u, arg[2] = sine->el->arg[3];
+  res[0] = sine->u + 1 + 2 * N_TIMES;
+  radau_in(arg, res, sine->el->iw, sine->el->w, 0);
+}
+
+/* Element.input: the input of a sub-element solve_element takes (from x_in at sine->tau). */
+static void sub_element_input(void *context, const double *x_in, double h) {
+  Sine *sine = (Sine *)context;
+  double sc[2 * N_TIMES];
+  element_phases(sc, sine->tau, h);
+  sine_input(sine, sc, x_in);
 }
 
 /* The phases of the elements of one cycle of `points` output intervals of NE elements each
@@ -85,13 +113,6 @@ FDIDENT_EXPORT void sine_phases(int points, double *table) {
       element_phases(table + (size_t)2 * N_TIMES * element, ((double)(i - 1) * NE + e) * h, h);
     }
 }
-#endif
-
-casadi_function radau_g, radau_gj, rig_force, rig_outputs;
-casadi_work radau_g_work, radau_gj_work, rig_force_work, rig_outputs_work;
-#if NSTAGES == 3
-casadi_function radau_err;
-casadi_work radau_err_work;
 #endif
 
 #if NSTAGES == 3 && !defined(SINE_INPUT)
@@ -126,7 +147,7 @@ static double held_newton(Element *el, double *X, const double *xin, double h) {
       }
       if (!(r < KAPPA * previous) || it == MAX_SIMPLIFIED) break;
       previous = r;
-      rlu_solve_n(el->lu, el->piv, g, NS);
+      STAGE_LU_SOLVE(el->lu, el->piv, g, 1);
       for (int i = 0; i < NS; ++i) X[i] -= g[i];
       ++el->simplified;
     }
@@ -193,7 +214,8 @@ static double refined_step(Element *el, double *x, double *inc, double tau0, dou
 #ifdef SINE_INPUT
   double sc[2 * N_TIMES];
   if (!phases) element_phases(sc, tau0, h), phases = sc;
-  sine_input(sine, phases);
+  sine->tau = tau0;
+  sine_input(sine, phases, x);
 #else
   (void)sine, (void)phases;
 #endif
@@ -223,14 +245,17 @@ static double force_at(Element *el, const double *state, double x, double v) {
 
 /* The element of these rig tests, parameters p. Returns 0, or -1 without memory. */
 static int rig_element(Element *el, const double *p) {
+  casadi_work *works[6];
+  int n = 0;
+  works[n++] = radau_g_work, works[n++] = radau_gj_work;
+  works[n++] = rig_force_work, works[n++] = rig_outputs_work;
 #if NSTAGES == 3
-  casadi_work *const works[5] = {radau_g_work, radau_gj_work, rig_force_work, rig_outputs_work,
-                                 radau_err_work};
-  if (element_init(el, radau_g, radau_gj, works, 5, TOLERANCE, MAX_NEWTON) != 0) return -1;
-#else
-  casadi_work *const works[4] = {radau_g_work, radau_gj_work, rig_force_work, rig_outputs_work};
-  if (element_init(el, radau_g, radau_gj, works, 4, TOLERANCE, MAX_NEWTON) != 0) return -1;
+  works[n++] = radau_err_work;
 #endif
+#ifdef SINE_INPUT
+  works[n++] = radau_in_work;
+#endif
+  if (element_init(el, radau_g, radau_gj, works, n, TOLERANCE, MAX_NEWTON) != 0) return -1;
   el->arg[3] = p;
   return 0;
 }
@@ -319,7 +344,8 @@ static double controlled_cycle(Element *el, StepControl *control, double *x, dou
     if (*h >= left * (1.0 - 1e-9)) step = left;   /* finish the cycle */
     else if (*h > 0.5 * left) step = 0.5 * left; /* two equal pieces, not a sliver */
     element_phases(sc, tau, step);
-    sine_input(sine, sc);
+    sine->tau = tau;
+    sine_input(sine, sc, x);
     predict_stages(X, x, inc, step, *h_last);
     double r, err = controlled_element(el, X, x, step, rtol, atol, &r);
     if (!(err <= 1.0) && step > h_min) { /* too long (or not converged): shorten, retry */
@@ -371,7 +397,8 @@ FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, 
     double *grid = out + (size_t)(points + 1) * NX * k;
     double x[NX], inc[NS];
     Sine sine;
-    sine.amplitude = amp[k], sine.frequency = freq[k];
+    sine.amplitude = amp[k], sine.frequency = freq[k], sine.tau = 0.0, sine.el = &wk;
+    wk.time = &sine.tau, wk.input = sub_element_input, wk.context = &sine;
     double previous[2] = {0.0, 0.0}, worst = 0.0;
 #if NSTAGES == 3
     double h_next = fmin(h, max_element), h_last = h_next;

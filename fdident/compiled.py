@@ -64,6 +64,58 @@ def _pointer(array: np.ndarray):
     return array.ctypes.data_as(_DOUBLE_P)
 
 
+def unrolled_lu(n: int) -> str:
+    """C of ``lu_factor_pivots`` and ``lu_solve_pivots`` (``radau_element.h``) for n x n,
+    their loops over rows and columns written out (``stage_lu_factor``, ``stage_lu_solve``;
+    the row swaps of the pivots stay loops), for the element solver of this n (the
+    ``STAGE_LU_FACTOR`` / ``STAGE_LU_SOLVE`` of the header): the same operations in the same
+    order, so the same results to the last bit, in about half the instructions of the loops
+    (no index arithmetic or loop tests; the solve's right-hand side in registers)."""
+    f = ["static inline int stage_lu_factor(double *A, int *piv, int inverse) {",
+         "  int r;", "  double big, q = 0.0, a = 0.0;"]  # fmt: skip
+    for k in range(n):
+        f.append(f"  r = {k}, big = fabs(A[{k + n * k}]);")
+        f += [f"  if (fabs(A[{i + n * k}]) > big) big = fabs(A[{i + n * k}]), r = {i};"
+              for i in range(k + 1, n)]  # fmt: skip
+        f += ["  if (!(big > 0.0) || !(big < INFINITY)) return 0;", f"  piv[{k}] = r;",
+              f"  if (r != {k})", f"    for (int j = 0; j < {n}; ++j) {{",
+              f"      double t = A[{k} + {n} * j];", f"      A[{k} + {n} * j] = A[r + {n} * j];",
+              f"      A[r + {n} * j] = t;", "    }"]  # fmt: skip
+        if k + 1 < n:
+            f.append("  if (inverse) {")
+            f.append(f"    q = 1.0 / A[{k + n * k}], A[{k + n * k}] = q;")
+            f += [f"    A[{i + n * k}] *= q;" for i in range(k + 1, n)]
+            f.append("  } else {")
+            f += [f"    A[{i + n * k}] /= A[{k + n * k}];" for i in range(k + 1, n)]
+            f.append("  }")
+        else:
+            f.append(f"  if (inverse) A[{k + n * k}] = 1.0 / A[{k + n * k}];")
+        for j in range(k + 1, n):
+            f.append(f"  a = A[{k + n * j}];")
+            f.append("  if (a != 0.0) {")
+            f += [f"    A[{i + n * j}] -= A[{i + n * k}] * a;" for i in range(k + 1, n)]
+            f.append("  }")
+    f += ["  return 1;", "}"]
+    b = ", ".join(f"b{i} = b[{i}]" for i in range(n))
+    s = ["static inline void stage_lu_solve(const double *A, const int *piv, double *b,",
+         "                                  int inverse) {",
+         f"  for (int k = 0; k < {n}; ++k) {{", "    double t = b[k];", "    b[k] = b[piv[k]];",
+         "    b[piv[k]] = t;", "  }", f"  double {b};"]  # fmt: skip
+    for j in range(n):  # forward: L has a unit diagonal
+        s += [f"  b{i} -= A[{i + n * j}] * b{j};" for i in range(j + 1, n)]
+    for j in range(n - 1, -1, -1):  # back
+        s.append(f"  if (inverse) b{j} *= A[{j + n * j}];")
+        s.append(f"  else b{j} /= A[{j + n * j}];")
+        s += [f"  b{i} -= A[{i + n * j}] * b{j};" for i in range(j)]
+    s += [f"  b[{i}] = b{i};" for i in range(n)]
+    s.append("}")
+    defines = [
+        "#define STAGE_LU_FACTOR(A, piv, inverse) stage_lu_factor(A, piv, inverse)",
+        "#define STAGE_LU_SOLVE(A, piv, b, inverse) stage_lu_solve(A, piv, b, inverse)",
+    ]
+    return "\n".join(["#include <math.h>", *f, *s, *defines, ""])
+
+
 class _Compiled:
     """Builds and loads the library of one element (``_element_functions``) and the driver."""
 
@@ -103,8 +155,9 @@ class _Compiled:
                    f"#define NE {int(elements)}\n{c_defines(tableau(stages))}"
                    f"{cls.defines}")  # fmt: skip
         driver = files("fdident").joinpath("compiled.c").read_text()
+        lu = unrolled_lu(stages * m.n_states)
         return {f"{cls.name}_element.c": generated_c(cls.name, merged(functions), FAST_POW, True),
-                f"{cls.name}.c": defines + driver}  # fmt: skip
+                f"{cls.name}.c": defines + lu + driver}  # fmt: skip
 
     def outputs(self, states: np.ndarray, x: np.ndarray, v: np.ndarray, p) -> dict:
         """As :meth:`fdident.model.damper.DamperModel.evaluate_outputs`, in C."""

@@ -10,7 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from fdident.compiled import _pointer
+from fdident.compiled import _pointer, unrolled_lu
+from fdident.integrate.build import c_compiler, shared_library
 from fdident.integrate.elements import sine_input
 from fdident.plan import SineRun
 from fdident.simulate import SimulationSettings, Simulator
@@ -96,3 +97,66 @@ def test_sine_tests_from_tabulated_or_computed_phases_are_the_same_to_the_last_b
         runs.append((out, stats))
     assert np.array_equal(runs[0][0], runs[1][0])
     assert np.array_equal(runs[0][1], runs[1][1])
+
+
+@pytest.mark.parametrize("n", [8, 12])
+def test_unrolled_lu_is_the_loops_lu_to_the_last_bit(n, tmp_path, monkeypatch):
+    """unrolled_lu(n) (the stage LU of the compiled simulations) against radau_element.h's
+    lu_factor_pivots / lu_solve_pivots, whose loops it writes out: the same factors, pivots
+    and solutions bit for bit, pivots stored as they are or inverted, with row swaps, zero
+    entries, and a singular and a non-finite matrix refused alike."""
+    if c_compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("FDIDENT_CACHE", str(tmp_path))
+    wrapper = f"""#define NX {n // 2}
+#define NS {n}
+{unrolled_lu(n)}
+#include "radau_element.h"
+int loops_factor(double *A, int *piv, int inverse) {{
+  return lu_factor_pivots(A, piv, NS, inverse);
+}}
+void loops_solve(const double *A, const int *piv, double *b, int inverse) {{
+  lu_solve_pivots(A, piv, b, NS, inverse);
+}}
+int unrolled_factor(double *A, int *piv, int inverse) {{ return STAGE_LU_FACTOR(A, piv, inverse); }}
+void unrolled_solve(const double *A, const int *piv, double *b, int inverse) {{
+  STAGE_LU_SOLVE(A, piv, b, inverse);
+}}
+"""
+    lib = ctypes.CDLL(str(shared_library(f"lu_{n}", {"lu.c": wrapper}, ("radau_element.h",),
+                                         extra_flags=c_compiler().strict_flags())))  # fmt: skip
+    rng = np.random.default_rng(n)
+    matrices = [rng.standard_normal((n, n)) for _ in range(20)]
+    sparse = rng.standard_normal((n, n))
+    sparse[rng.random((n, n)) < 0.4] = 0.0  # zero entries: the update skips their columns
+    np.fill_diagonal(sparse, 1e-3)  # small pivots: rows are swapped
+    singular, infinite = rng.standard_normal((n, n)), rng.standard_normal((n, n))
+    singular[:, 3] = 0.0
+    infinite[2, 0] = np.inf
+    int_p = ctypes.POINTER(ctypes.c_int)
+    swapped = 0
+    for matrix in [*matrices, sparse, singular, infinite]:
+        for inverse in (0, 1):
+            factors, pivots, solutions = [], [], []
+            for factor, solve in ((lib.loops_factor, lib.loops_solve),
+                                  (lib.unrolled_factor, lib.unrolled_solve)):  # fmt: skip
+                a = np.asfortranarray(matrix.copy())  # column-major, as the element's dG/dX
+                piv = np.zeros(n, dtype=np.intc)
+                ok = factor(_pointer(a), piv.ctypes.data_as(int_p), ctypes.c_int(inverse))
+                b, pointers = np.arange(1.0, n + 1.0), piv.ctypes.data_as(int_p)
+                if ok:
+                    solve(_pointer(a), pointers, _pointer(b), ctypes.c_int(inverse))
+                factors.append((ok, a))
+                pivots.append(piv)
+                solutions.append(b)
+            assert factors[0][0] == factors[1][0]
+            if matrix is singular or matrix is infinite:
+                assert factors[0][0] == 0
+                continue
+            assert factors[0][0] == 1
+            assert np.array_equal(factors[0][1], factors[1][1])
+            assert np.array_equal(pivots[0], pivots[1])
+            assert np.array_equal(solutions[0], solutions[1])
+            assert np.allclose(matrix @ solutions[0], np.arange(1.0, n + 1.0), atol=1e-6)
+            swapped += int(np.any(pivots[0] != np.arange(n)))
+    assert swapped > 0

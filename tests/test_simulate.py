@@ -245,14 +245,11 @@ def test_measured_input_elements_follow_the_sampling_rate(fd):
 
 
 def test_element_without_a_root_is_refined_not_failed(tab1):
-    """With Eq. 13 as printed, 3 Hz / 0.5 m/s has output steps over which the element's Newton
-    finds no root from any of its restarts (the fit's Newton fails there); the compiled run
-    halves those steps and agrees with CVODES. (Which steps need it depends on the restarts'
-    guesses: 2 Hz / 0.5 m/s needed it while the element evaluated the sine itself, whose
-    sub-element guesses then took the sine at other times.)"""
+    """With Eq. 13 as printed, 2 Hz / 0.5 m/s has output steps over which no Radau root exists
+    (the fit's Newton fails there); the compiled run halves those steps and agrees with CVODES."""
     compiled_sim = Simulator({"fd_opening": "printed"})
-    compiled = compiled_sim.run_sine(tab1, 3.0, 0.5)
-    reference = Simulator({"fd_opening": "printed"}, TIGHT).run_sine(tab1, 3.0, 0.5)
+    compiled = compiled_sim.run_sine(tab1, 2.0, 0.5)
+    reference = Simulator({"fd_opening": "printed"}, TIGHT).run_sine(tab1, 2.0, 0.5)
     assert compiled_sim._sine_map.stats["refined_elements"] > 0
     assert compiled.peak_rebound_force == pytest.approx(reference.peak_rebound_force, abs=0.05)
     assert compiled.peak_compression_force == pytest.approx(

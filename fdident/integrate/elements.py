@@ -80,14 +80,18 @@ def sample_element(model, free_index=()) -> list[ca.Function]:
 
 def sine_element(model, stages: int = 2) -> list[ca.Function]:
     """G and (G, ∂G/∂X) of one element of a sine test x(t) = a·sin(2πft), ``stages`` stages;
-    with 3 stages also the embedded error estimate ``radau_err`` (RADAU5's).
+    with 3 stages also the embedded error estimate ``radau_err`` (RADAU5's); last,
+    ``radau_in``, the part of u the element's start gives.
 
-    Time is normalised, τ = f·t. The input is u = (f [Hz], x₀, v₀, x₁, v₁, …, x_s, v_s): the
-    frequency, then the displacement [m] and velocity [m/s] of the sine at the element's start
-    τ₀ (x₀, v₀) and at its stage times τ₀ + c_i·h (:func:`sine_input` gives them from the
-    amplitude, the frequency, τ₀ and h, as the C driver does once per element: the sine is
-    then not evaluated again at every Newton step). With a moving piston the stored volume
-    also changes through x:
+    Time is normalised, τ = f·t. The input is u = (f [Hz], x₀, v₀, x₁, v₁, …, x_s, v_s, Q_in,
+    M): the frequency, then the displacement [m] and velocity [m/s] of the sine at the
+    element's start τ₀ (x₀, v₀) and at its stage times τ₀ + c_i·h (:func:`sine_input` gives
+    them from the amplitude, the frequency, τ₀ and h), then Q_in = Q(x_in, x₀) (n_x) and the
+    entries of M = ∂Q/∂x_in there that are not constant, from the function ``radau_in``
+    (x_in, u, p) -> (Q_in, M), which reads only u's x₀. The C driver sets u once per
+    element: the sine and the start's storage are then not evaluated again at every Newton
+    step (the same operations on the same values as when G evaluated them itself, so the
+    same G to the last bit). With a moving piston the stored volume also changes through x:
 
         G_i = M⁻¹·(Q(X_i, x_i) − Q(x_in, x₀) − (h/f)·Σ_j a_ij·[b(X_j, x_j, v_j) + ∂Q/∂x·v_j]),
 
@@ -99,7 +103,11 @@ def sine_element(model, stages: int = 2) -> list[ca.Function]:
     """
     m, n_x, table = model, model.n_states, tableau(stages)
     stages_, x_in = ca.SX.sym("X", stages * n_x), ca.SX.sym("x_in", n_x)
-    u, p, h = ca.SX.sym("u", 3 + 2 * stages), m.p, ca.SX.sym("h")
+    p, h = m.p, ca.SX.sym("h")
+    model_scale = ca.jacobian(m.storage(x_in, m.displacement, p), x_in)
+    varying = [k for k in range(model_scale.nnz()) if not model_scale.nz[k].is_constant()]
+    n_sine = 3 + 2 * stages  # f, then x and v at the start and at each stage time
+    u = ca.SX.sym("u", n_sine + n_x + len(varying))
     frequency = u[0]
 
     def displacement(k):  # x [m] and v [m/s] at the start (k = 0) or at stage k
@@ -113,8 +121,11 @@ def sine_element(model, stages: int = 2) -> list[ca.Function]:
 
     stage = [stages_[i * n_x : (i + 1) * n_x] for i in range(stages)]
     x0, v0 = displacement(0)
-    q_in = m.storage(x_in, x0, p)
-    scale = ca.jacobian(q_in, x_in)
+    q_in = u[n_sine : n_sine + n_x]
+    scale = ca.SX(model_scale)  # M = ∂Q/∂x at (x_in, x₀): its constant entries as they are
+    for i, k in enumerate(varying):
+        scale.nz[k] = u[n_sine + n_x + i]
+    start = m.storage(x_in, x0, p)  # what radau_in gives for Q_in
     stored, rates = [], []
     for i in range(stages):
         xi, vi = displacement(1 + i)
@@ -141,19 +152,34 @@ def sine_element(model, stages: int = 2) -> list[ca.Function]:
         combination = h * rate_in + sum(d[i] * increments[i] for i in range(3))
         filter_ = scale - gamma * h * ca.jacobian(rate_in, x_in)
         functions.append(ca.Function("radau_err", args, [ca.solve(filter_, gamma * combination)]))
+    start_scale = ca.jacobian(start, x_in)
+    if start_scale.sparsity() != model_scale.sparsity():
+        raise RuntimeError("the storage Jacobian's sparsity depends on the displacement")
+    entries = [start_scale.nz[k] for k in varying]
+    functions.append(ca.Function("radau_in", [x_in, u, p], [ca.vertcat(start, *entries)]))
     return functions
 
 
 def sine_input(amplitude, frequency, tau0, h, stages: int = 2) -> list:
-    """The input u of :func:`sine_element` for the element of length h from τ₀ of the sine
-    x = a·sin 2πτ, v = 2πf·a·cos 2πτ: [f, x(τ₀), v(τ₀), x(τ₀ + c₁h), v(τ₀ + c₁h), …], each
-    phase formed as 2π·(τ₀ + c_i·h) (the C driver's ``element_phases``, in the same order of
-    operations). Works on numbers and on CasADi symbols."""
+    """The sine's part of the input u of :func:`sine_element` for the element of length h
+    from τ₀ of the sine x = a·sin 2πτ, v = 2πf·a·cos 2πτ: [f, x(τ₀), v(τ₀), x(τ₀ + c₁h),
+    v(τ₀ + c₁h), …], each phase formed as 2π·(τ₀ + c_i·h) (the C driver's
+    ``element_phases``, in the same order of operations). Works on numbers and on CasADi
+    symbols; u's rest is ``radau_in``'s (:func:`element_input`)."""
     omega, speed = 2 * np.pi, 2 * np.pi * frequency * amplitude
     u = [frequency]
     for tau in [tau0, *[tau0 + c * h for c in tableau(stages).c]]:
         u += [amplitude * ca.sin(omega * tau), speed * ca.cos(omega * tau)]
     return u
+
+
+def element_input(functions, amplitude, frequency, tau0, h, x_in, p, stages: int = 2) -> list:
+    """The whole input u of the element functions of :func:`sine_element` (``functions``,
+    ``radau_in`` last) at the element of length h from τ₀ that starts at x_in."""
+    u = sine_input(amplitude, frequency, tau0, h, stages)
+    n_in = functions[-1].size1_in(1) - len(u)
+    start = functions[-1](x_in, [*u, *[0.0] * n_in], p)
+    return [*u, *np.asarray(start, dtype=float).ravel()]
 
 
 def merged(functions) -> list[ca.Function]:

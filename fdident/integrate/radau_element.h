@@ -24,7 +24,8 @@
  *   newton              full Newton with a backtracking (Armijo) line search on |G|^2;
  *   solve_element       simplified Newton if held factors fit, full Newton from the guess,
  *                       from x_in, then from the end of three sub-elements of h/3
- *                       (recursively, MAX_DEPTH levels; a shifted start time if `time`);
+ *                       (recursively, MAX_DEPTH levels; a shifted start time if `time`, and
+ *                       the driver's element input set anew for each if `input`);
  *   predict_stages      the first guess of an error-controlled integrator: the previous
  *                       element's collocation polynomial extrapolated;
  *   transformed_solve   (3 stages) RADAU5's transformed simplified Newton (transformed_newton)
@@ -102,6 +103,11 @@ typedef struct {
   int max_newton;      /* full Newton iterations per guess */
   double *time;        /* start-time argument of the functions (shifted for sub-elements), or
                           NULL if they take none */
+  void (*input)(void *context, const double *x_in, double h); /* or NULL: a driver whose
+                          element input depends on the element's start x_in (and *time) sets
+                          it anew for each sub-element solve_element takes, and for the
+                          element again after them */
+  void *context;       /* the driver's, for input */
   int hold_lu;         /* keep the last Jacobian's factors for simplified Newton */
   int lu_valid;        /* factors held, for elements of length h_lu */
   double h_lu;
@@ -258,10 +264,16 @@ static inline void rlu_solve_n(const double *A, const int *piv, double *b, int n
   lu_solve_pivots(A, piv, b, n, 1);
 }
 
-/* The same for the NS x NS stage Jacobian. */
-static inline int lu_factor(double *A, int *piv) { return lu_factor_n(A, piv, NS); }
+/* The same for the NS x NS stage Jacobian: a driver may #define STAGE_LU_FACTOR(A, piv,
+ * inverse) and STAGE_LU_SOLVE(A, piv, b, inverse) as versions of these two for n = NS that
+ * do the same operations (fdident.compiled.unrolled_lu: their loops written out). */
+#ifndef STAGE_LU_FACTOR
+#define STAGE_LU_FACTOR(A, piv, inverse) lu_factor_pivots(A, piv, NS, inverse)
+#define STAGE_LU_SOLVE(A, piv, b, inverse) lu_solve_pivots(A, piv, b, NS, inverse)
+#endif
+static inline int lu_factor(double *A, int *piv) { return STAGE_LU_FACTOR(A, piv, 0); }
 static inline void lu_solve(const double *A, const int *piv, double *b) {
-  lu_solve_n(A, piv, b, NS);
+  STAGE_LU_SOLVE(A, piv, b, 0);
 }
 
 #if NSTAGES == 3
@@ -405,11 +417,13 @@ static inline double solve_element(Element *el, double *X, const double *xin, do
     for (int k = 0; k < 3; ++k) {
       for (int s = 0; s < NSTAGES; ++s) memcpy(sub + s * NX, y, sizeof y);
       if (el->time) *el->time = start + k * h / 3.0;
+      if (el->input) el->input(el->context, y, h / 3.0);
       solve_element(el, sub, y, h / 3.0, depth + 1);
       memcpy(y, sub + (NSTAGES - 1) * NX, sizeof y);
       memcpy(ends[k], y, sizeof y);
     }
     if (el->time) *el->time = start;
+    if (el->input) el->input(el->context, xin, h);
     for (int s = 0; s < NSTAGES; ++s)
       memcpy(X + s * NX, ends[NSTAGES == 2 ? 2 * s : s], sizeof y);
   }
@@ -551,11 +565,11 @@ static inline double refreshing_steps(Element *el, double *X, const double *xin,
     if (it > 0 && refresh) element_gj(el, X, xin, h, g, J);
     if (refresh) {
       ++el->factorisations;
-      *factored = lu_factor_pivots(J, piv, NS, inverse);
+      *factored = STAGE_LU_FACTOR(J, piv, inverse);
       if (!*factored) break;
     }
     r_previous = r;
-    lu_solve_pivots(J, piv, g, NS, inverse);
+    STAGE_LU_SOLVE(J, piv, g, inverse);
     for (int i = 0; i < NS; ++i) X[i] -= g[i];
     ++el->newton;
     element_g(el, X, xin, h, g);
