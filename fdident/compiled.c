@@ -14,13 +14,13 @@
  * (elements per output or sample interval), TOLERANCE, STAGE_C1 .. STAGE_C<NSTAGES>.
  *
  * Every element is converged to max|G| <= TOLERANCE by the fit's solver (radau_element.h).
- * 2 stages (measured inputs; sine tests if chosen): NE equal elements per interval, a
- * quadratic predictor (the previous element's collocation polynomial, extrapolated to the new
- * stage times) and refreshing_newton, which keeps dG/dX while max|G| falls fast enough; a
- * sine test's elements by held_newton instead: simplified Newton with the factors of an
- * earlier element's dG/dX first, and a guess corrected by the same element's guess error in
- * the cycle before (step's memory).
- * 3 stages (sine tests, the default): also
+ * 2 stages (measured inputs; sine tests, the default): NE equal elements per interval, a
+ * sine test's first guess by a quadratic predictor (the previous element's collocation
+ * polynomial, extrapolated to the new stage times), a record's by the last increments, solved
+ * by held_newton: simplified Newton with the factors of an earlier element's dG/dX first, and
+ * a guess corrected by the same element's guess error in the cycle before (step's memory; a
+ * record's in its pre-roll and first cycle), then refreshing_newton's steps.
+ * 3 stages (sine tests, if chosen: SimulationSettings.sine_stages): also
  *   radau_err (X, x_in, u, p, h) -> RADAU5's embedded error estimate (NX)
  * and error-controlled elements (step_control.h) solved by refreshing_newton (the
  * transformed Newton of the quarter car was no faster here: 4 states).
@@ -120,17 +120,17 @@ FDIDENT_EXPORT void sine_phases(int points, double *table) {
 #endif
 
 #if NSTAGES == 2
-#ifdef SINE_INPUT
 #ifndef HELD_RATE
 #define HELD_RATE 0.001 /* (tuned on the Tab. 3 plan: 0.03 to 0.0003 within 5 % of it) */
 #endif
-/* A sine test's element (all of length h): simplified Newton with the LU factors of the last
- * dG/dX taken (el->lu, held for elements of this length; each step must shrink max|G| KAPPA-
- * fold; where one shrank it less than 1 / HELD_RATE-fold, the next element takes dG/dX anew),
+/* A sine test's or a measured record's element (all of length h): simplified Newton with the
+ * LU factors of the last dG/dX taken (el->lu, held for elements of this length; each step
+ * must shrink max|G| KAPPA-fold; where one shrank it less than 1 / HELD_RATE-fold, the next
+ * element takes dG/dX anew),
  * then, where that does not converge, Newton steps from the same guess that take dG/dX anew
  * only where max|G| falls by less than REFRESH per step (as refreshing_newton), their factors
  * held for the elements after; after MAX_STEPS, solve_element from the guess. Most elements
- * need no new dG/dX (the sine changes little from element to element), and a guess already
+ * need no new dG/dX (the input changes little from element to element), and a guess already
  * converged none at all. Every path ends on the same residual test. */
 static double held_newton(Element *el, double *X, const double *xin, double h) {
   double guess[NS], g[NS];
@@ -161,14 +161,15 @@ static double held_newton(Element *el, double *X, const double *xin, double h) {
   memcpy(X, guess, sizeof guess);
   return solve_element(el, X, xin, h, 0);
 }
-#endif
 
 /* One element from x (replaced by its end state). inc holds the previous element's stage
  * increments X_i - x_in (zero at a start); its quadratic through (0, 1/3, 1), evaluated at
- * 4/3 and 2, is the first guess. A sine test's element also has a memory (NULL if none): the
- * root minus that guess at the same element of the cycle before (NaN first: none yet), added
- * to the guess. Near periodic steady state the guess's error repeats from cycle to cycle, so
- * the guess is then mostly converged already. Returns the element's residual. */
+ * 4/3 and 2, is the first guess (a measured record's: the last increments). An element
+ * also has a memory (NULL if none): the root minus that guess at the same element of the
+ * cycle before (NaN first: none yet), added to the guess; a sine test's elements have one, a
+ * record's have one in its pre-roll and in its first cycle (the pre-roll's inputs again).
+ * Near periodic steady state the guess's error repeats from cycle to cycle, so the guess is
+ * then mostly converged already. Solved by held_newton. Returns the element's residual. */
 static double step(Element *el, double *x, double *inc, double h, double *memory) {
   double X[NS], guess[NS];
   for (int j = 0; j < NX; ++j) {
@@ -180,7 +181,6 @@ static double step(Element *el, double *x, double *inc, double h, double *memory
     X[NX + j] = x[j] + inc[NX + j];
 #endif
   }
-#ifdef SINE_INPUT
   memcpy(guess, X, sizeof guess);
   if (memory && !isnan(memory[0]))
     for (int j = 0; j < NS; ++j) X[j] += memory[j];
@@ -189,10 +189,6 @@ static double step(Element *el, double *x, double *inc, double h, double *memory
     for (int j = 0; j < NS; ++j) memory[j] = X[j] - guess[j];
     if (!(r <= TOLERANCE)) memory[0] = NAN;
   }
-#else
-  (void)guess, (void)memory;
-  double r = refreshing_newton(el, X, x, h);
-#endif
   for (int j = 0; j < NS; ++j) inc[j] = X[j] - x[j % NX];
   memcpy(x, X + NX, NX * sizeof(double));
   return r;
@@ -469,7 +465,8 @@ FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, 
  * after each (at its x_mid and v) to peaks. Stops at the first sample that does not converge
  * and returns its residual (else the largest). */
 static double samples(Element *wk, double *x, double *inc, const double *u, int s0, int s1,
-                      double *out, double *residual, double *peaks, long long *refined) {
+                      double *out, double *residual, double *peaks, long long *refined,
+                      double *memory, int n_memory) {
   double ue[N_ELEMENT_INPUTS], worst = 0.0;
   wk->arg[2] = ue;
   peaks[0] = -INFINITY, peaks[1] = INFINITY;
@@ -477,7 +474,8 @@ static double samples(Element *wk, double *x, double *inc, const double *u, int 
     double sample_worst = 0.0;
     for (int e = 0; e < NE && sample_worst <= TOLERANCE; ++e) {
       element_input(ue, u + NU * s, e);
-      double r = refined_step(wk, x, inc, 0.0, 1.0 / NE, NULL, NULL, 0, refined, NULL);
+      double *m = memory && s < n_memory ? memory + (size_t)NS * (s * NE + e) : NULL;
+      double r = refined_step(wk, x, inc, 0.0, 1.0 / NE, NULL, NULL, 0, refined, m);
       if (!(r <= sample_worst)) sample_worst = r;
     }
     if (out) memcpy(out + NX * s, x, NX * sizeof(double));
@@ -506,6 +504,15 @@ FDIDENT_EXPORT int measured_run(int n_samples, int n_cycle, const double *x0, co
                                 double *preroll_residual, long long *stats) {
   Element wk;
   if (rig_element(&wk, p) != 0) return -1;
+  double *memory = NULL;
+  if (n_cycle > 0) {
+    memory = (double *)malloc(sizeof(double) * NS * (size_t)n_cycle * NE);
+    if (!memory) {
+      element_free(&wk);
+      return -1;
+    }
+    for (int e = 0; e < n_cycle * NE; ++e) memory[(size_t)NS * e] = NAN; /* none yet */
+  }
   long long refined = 0;
   double x[NX], inc[NS], peaks[2], previous[2] = {0.0, 0.0};
   memcpy(x, x0, sizeof x);
@@ -515,7 +522,8 @@ FDIDENT_EXPORT int measured_run(int n_samples, int n_cycle, const double *x0, co
   *preroll_residual = 0.0;
   while (n_cycle > 0 && *cycles < max_cycles) {
     ++*cycles;
-    *preroll_residual = samples(&wk, x, inc, u, 0, n_cycle, NULL, NULL, peaks, &refined);
+    *preroll_residual = samples(&wk, x, inc, u, 0, n_cycle, NULL, NULL, peaks, &refined,
+                                memory, n_cycle);
     if (!(*preroll_residual <= TOLERANCE)) break;
     if (*cycles > 1 && settled(peaks, previous, steady, change)) break;
     previous[0] = peaks[0], previous[1] = peaks[1];
@@ -523,8 +531,10 @@ FDIDENT_EXPORT int measured_run(int n_samples, int n_cycle, const double *x0, co
   memcpy(start, x, sizeof x);
   for (int s = 0; s < n_samples; ++s) residual[s] = NAN;
   if (*preroll_residual <= TOLERANCE)
-    samples(&wk, x, inc, u, 0, n_samples, states, residual, peaks, &refined);
+    samples(&wk, x, inc, u, 0, n_samples, states, residual, peaks, &refined, memory, n_cycle);
+  stats[3] += wk.simplified;
   count(&wk, refined, stats);
+  free(memory);
   element_free(&wk);
   return 0;
 }

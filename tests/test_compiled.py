@@ -160,3 +160,35 @@ void unrolled_solve(const double *A, const int *piv, double *b, int inverse) {{
             assert np.allclose(matrix @ solutions[0], np.arange(1.0, n + 1.0), atol=1e-6)
             swapped += int(np.any(pivots[0] != np.arange(n)))
     assert swapped > 0
+
+
+def test_a_records_elements_hold_their_factors_and_remember_the_pre_roll(tab1):
+    """A measured record (12 Hz / 0.5 m/s at 1 kHz, one cycle, repeated as its pre-roll)
+    by held_newton: each repetition after the first two, its guesses corrected by the cycle
+    before, takes fewer than 0.6 Newton steps with a new dG/dX per element (measured 0.5;
+    before, every element took new ones, 2.9 steps on average), more steps with held factors
+    than with new ones, and less than 0.7 of the work of each of the first two (measured 0.44);
+    every sample converged (against CVODES in tests/test_simulate.py)."""
+    from fdident.compiled import SampleMap
+    from fdident.simulate import cycle_samples, sample_inputs
+
+    f, a = 12.0, 0.5 / (2 * math.pi * 12.0)
+    t = np.arange(0.0, 2 / f + 0.5e-3, 1e-3)
+    x = a * np.sin(2 * math.pi * f * t)
+    model = Simulator().model
+    sample_map = SampleMap(model, elements=3)
+    inputs, n_cycle = sample_inputs(t, x), cycle_samples(t, f)
+    x0, p = model.initial_state(tab1), np.asarray(tab1.vector(), dtype=float)
+    work = []
+    for cycles in (1, 2, 3):  # pre-roll repetitions (steady tolerance 0: never settled)
+        before = dict(sample_map.stats)
+        out = sample_map.run(x0, inputs[:, :n_cycle], p, n_cycle, cycles, 0.0)
+        assert out.cycles == cycles and np.all(out.residual <= 1e-10)
+        assert out.preroll_residual <= 1e-10
+        work.append({key: sample_map.stats[key] - before[key] for key in WORK})
+    third = {key: work[2][key] - work[1][key] for key in WORK}  # one repetition more
+    elements = 3 * n_cycle
+    assert third["newton_iterations"] < 0.6 * elements
+    assert third["simplified_iterations"] > third["newton_iterations"]
+    first = sum(work[0].values()) / 2  # the first repetition and the record, each
+    assert sum(third.values()) < 0.7 * first
