@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass, field, fields
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import casadi as ca
 import numpy as np
@@ -183,6 +183,17 @@ def cycle_samples(time: np.ndarray, frequency: float) -> int:
     """Sample intervals of a record's first cycle (at least 2, at most the record's own):
     what its pre-roll repeats."""
     return min(max(int(np.searchsorted(time, time[0] + 1.0 / frequency)), 2), time.size - 1)
+
+
+@lru_cache(maxsize=8)
+def _unit_cycle(points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """τ = i / points (i = 0 .. points) and sin 2πτ, cos 2πτ: the same for every sine test of
+    a plan, computed once (read-only)."""
+    tau = np.arange(0, points + 1) / points
+    arrays = (tau, np.sin(2 * np.pi * tau), np.cos(2 * np.pi * tau))
+    for array in arrays:
+        array.flags.writeable = False
+    return arrays
 
 
 class Simulator:
@@ -357,9 +368,9 @@ class Simulator:
 
     def _cycle_grid(self, run: SineRun):
         """Normalised time τ, displacement and velocity on the output grid of one cycle."""
-        tau = np.arange(0, self.settings.points_per_cycle + 1) / self.settings.points_per_cycle
-        x = run.amplitude * np.sin(2 * np.pi * tau)
-        v = 2 * np.pi * run.frequency * run.amplitude * np.cos(2 * np.pi * tau)
+        tau, sin, cos = _unit_cycle(self.settings.points_per_cycle)
+        x = run.amplitude * sin
+        v = 2 * np.pi * run.frequency * run.amplitude * cos
         return tau, x, v
 
     def _compiled_sines(self, params: ParameterSet, runs: list[SineRun]) -> list[SimulationResult]:
