@@ -121,7 +121,8 @@ FDIDENT_EXPORT void sine_phases(int points, double *table) {
 
 #if NSTAGES == 2
 #ifndef HELD_RATE
-#define HELD_RATE 0.001 /* (tuned on the Tab. 3 plan: 0.03 to 0.0003 within 5 % of it) */
+#define HELD_RATE 0.01 /* (tuned on the Tab. 3 plan: 0.001 and 0.03 within 5 % of it, 0.1 and
+                          0.0001 more; 0.001 before the stage LU was written out) */
 #endif
 /* A sine test's or a measured record's element (all of length h): simplified Newton with the
  * LU factors of the last dG/dX taken (el->lu, held for elements of this length; each step

@@ -24,7 +24,7 @@ Two simulations, each compiled once per model and cached
 Every element is solved to max|G| ≤ 1e-10 [MPa, cm³] (:data:`fdident.integrate.radau.TOLERANCE`)
 by the fit's element solver (``radau_element.h``); the C only gets there faster (a quadratic
 predictor for the sine tests, the last increments for a record; simplified Newton with the
-LU factors of an earlier element's ∂G/∂X, kept while it contracts at least 1000-fold per
+LU factors of an earlier element's ∂G/∂X, kept while it contracts at least 100-fold per
 step, and the guess corrected by its error at the same element of the cycle before, a
 record's in its pre-roll and first cycle; Newton steps that keep ∂G/∂X while the residual
 falls fast; the stage LU with its loops written out, :func:`unrolled_lu`) and falls back to
