@@ -1,24 +1,26 @@
 /* Rig tests in C: sine tests to periodic steady state, and measured inputs with pre-roll.
  *
  * Compiled by fdident.compiled with the CasADi-generated C (own translation unit) of
- *   radau_g, radau_gj  one Radau IIA element G(X; x_in, u, p, h), where u is
- *                      (amplitude [m], frequency [Hz], tau0 [-]) for a sine test (SINE_INPUT
- *                      defined; fdident.integrate.elements.sine_element) or the fit's element
- *                      input, made from a sample's inputs by element_input (sample_input.h;
- *                      fdident.integrate.elements.sample_element),
+ *   radau_g, radau_gj  one Radau IIA element G(X; x_in, u, p, h), where u is, for a sine test
+ *                      (SINE_INPUT defined; fdident.integrate.elements.sine_element), the
+ *                      frequency [Hz] and the sine's displacement [m] and velocity [m/s] at the
+ *                      element's start and stage times (sine_input, once per element, from
+ *                      sin and cos tabulated once per output grid: sine_phases), or the fit's
+ *                      element input, made from a sample's inputs by element_input
+ *                      (sample_input.h; fdident.integrate.elements.sample_element),
  *   rig_force (state, x, v, p) -> force [N] (Eq. 21),
  *   rig_outputs (state, x, v, p) -> the model's NY outputs (DamperModel.outputs),
  * with #defines NX, NSTAGES, NS = NSTAGES NX, NY (outputs), N_ELEMENT_INPUTS (size of u), NE
  * (elements per output or sample interval), TOLERANCE, STAGE_C1 .. STAGE_C<NSTAGES>.
  *
  * Every element is converged to max|G| <= TOLERANCE by the fit's solver (radau_element.h).
- * 2 stages (measured inputs; sine tests if chosen): NE equal elements per interval, a
- * quadratic predictor (the previous element's collocation polynomial, extrapolated to the new
- * stage times) and refreshing_newton, which keeps dG/dX while max|G| falls fast enough; a
- * sine test's elements by held_newton instead: simplified Newton with the factors of an
- * earlier element's dG/dX first, and a guess corrected by the same element's guess error in
- * the cycle before (step's memory).
- * 3 stages (sine tests, the default): also
+ * 2 stages (measured inputs; sine tests, the default): NE equal elements per interval, a
+ * sine test's first guess by a quadratic predictor (the previous element's collocation
+ * polynomial, extrapolated to the new stage times), a record's by the last increments, solved
+ * by held_newton: simplified Newton with the factors of an earlier element's dG/dX first, and
+ * a guess corrected by the same element's guess error in the cycle before (step's memory; a
+ * record's in its pre-roll and first cycle), then refreshing_newton's steps.
+ * 3 stages (sine tests, if chosen: SimulationSettings.sine_stages): also
  *   radau_err (X, x_in, u, p, h) -> RADAU5's embedded error estimate (NX)
  * and error-controlled elements (step_control.h) solved by refreshing_newton (the
  * transformed Newton of the quarter car was no faster here: 4 states).
@@ -36,9 +38,81 @@
 
 casadi_function radau_g, radau_gj, rig_force, rig_outputs;
 casadi_work radau_g_work, radau_gj_work, rig_force_work, rig_outputs_work;
+#ifdef SINE_INPUT
+casadi_function radau_in;
+casadi_work radau_in_work;
+#endif
 #if NSTAGES == 3
 casadi_function radau_err;
 casadi_work radau_err_work;
+#endif
+
+/* A sine test x = a sin 2 pi tau, v = 2 pi f a cos 2 pi tau, and its element input (used with
+ * SINE_INPUT only). */
+typedef struct {
+  double amplitude, frequency;
+  double u[N_ELEMENT_INPUTS]; /* the element's input (Element.arg[2]) */
+  double tau;                 /* the element's start [cycles] (Element.time) */
+  Element *el;
+} Sine;
+
+#ifdef SINE_INPUT
+#define TWO_PI 6.283185307179586
+#define N_TIMES (NSTAGES + 1) /* an element's start and its stage times */
+#if N_ELEMENT_INPUTS < 1 + 2 * N_TIMES + NX
+#error "a sine element's input: its frequency, x and v at its start and stage times, then radau_in's"
+#endif
+
+/* sin and cos of the element's phases 2 pi tau0, 2 pi (tau0 + c_i h) into sc (2 N_TIMES), in
+ * the order of operations of fdident.integrate.elements.sine_input. */
+static void element_phases(double *sc, double tau0, double h) {
+#if NSTAGES == 2
+  const double c[NSTAGES] = {STAGE_C1, STAGE_C2};
+#else
+  const double c[NSTAGES] = {STAGE_C1, STAGE_C2, STAGE_C3};
+#endif
+  double phase = TWO_PI * tau0;
+  sc[0] = sin(phase), sc[1] = cos(phase);
+  for (int i = 0; i < NSTAGES; ++i) {
+    phase = TWO_PI * (tau0 + c[i] * h);
+    sc[2 + 2 * i] = sin(phase), sc[3 + 2 * i] = cos(phase);
+  }
+}
+
+/* The element input of the element from x_in, from its phases' sin and cos (element_phases):
+ * the sine's part, then radau_in's (the storage at the start, and its Jacobian's entries that
+ * are not constant), which reads the sine's displacement at the start. */
+static void sine_input(Sine *sine, const double *sc, const double *x_in) {
+  const double a = sine->amplitude, speed = TWO_PI * sine->frequency * a;
+  sine->u[0] = sine->frequency;
+  for (int k = 0; k < N_TIMES; ++k) sine->u[1 + 2 * k] = a * sc[2 * k];
+  for (int k = 0; k < N_TIMES; ++k) sine->u[2 + 2 * k] = speed * sc[2 * k + 1];
+  const casadi_real *arg[3];
+  casadi_real *res[1];
+  arg[0] = x_in, arg[1] = sine->u, arg[2] = sine->el->arg[3];
+  res[0] = sine->u + 1 + 2 * N_TIMES;
+  radau_in(arg, res, sine->el->iw, sine->el->w, 0);
+}
+
+/* Element.input: the input of a sub-element solve_element takes (from x_in at sine->tau). */
+static void sub_element_input(void *context, const double *x_in, double h) {
+  Sine *sine = (Sine *)context;
+  double sc[2 * N_TIMES];
+  element_phases(sc, sine->tau, h);
+  sine_input(sine, sc, x_in);
+}
+
+/* The phases of the elements of one cycle of `points` output intervals of NE elements each
+ * (element e from tau0 = e h, h = 1 / (points NE)), 2 N_TIMES per element, as sine_runs
+ * takes them (the same for every run on that grid). */
+FDIDENT_EXPORT void sine_phases(int points, double *table) {
+  const double h = 1.0 / ((double)points * NE);
+  for (int i = 1; i <= points; ++i)
+    for (int e = 0; e < NE; ++e) {
+      int element = (i - 1) * NE + e;
+      element_phases(table + (size_t)2 * N_TIMES * element, ((double)(i - 1) * NE + e) * h, h);
+    }
+}
 #endif
 
 #if NSTAGES == 3 && !defined(SINE_INPUT)
@@ -46,17 +120,18 @@ casadi_work radau_err_work;
 #endif
 
 #if NSTAGES == 2
-#ifdef SINE_INPUT
 #ifndef HELD_RATE
-#define HELD_RATE 0.001 /* (tuned on the Tab. 3 plan: 0.03 to 0.0003 within 5 % of it) */
+#define HELD_RATE 0.01 /* (tuned on the Tab. 3 plan: 0.001 and 0.03 within 5 % of it, 0.1 and
+                          0.0001 more; 0.001 before the stage LU was written out) */
 #endif
-/* A sine test's element (all of length h): simplified Newton with the LU factors of the last
- * dG/dX taken (el->lu, held for elements of this length; each step must shrink max|G| KAPPA-
- * fold; where one shrank it less than 1 / HELD_RATE-fold, the next element takes dG/dX anew),
+/* A sine test's or a measured record's element (all of length h): simplified Newton with the
+ * LU factors of the last dG/dX taken (el->lu, held for elements of this length; each step
+ * must shrink max|G| KAPPA-fold; where one shrank it less than 1 / HELD_RATE-fold, the next
+ * element takes dG/dX anew),
  * then, where that does not converge, Newton steps from the same guess that take dG/dX anew
  * only where max|G| falls by less than REFRESH per step (as refreshing_newton), their factors
  * held for the elements after; after MAX_STEPS, solve_element from the guess. Most elements
- * need no new dG/dX (the sine changes little from element to element), and a guess already
+ * need no new dG/dX (the input changes little from element to element), and a guess already
  * converged none at all. Every path ends on the same residual test. */
 static double held_newton(Element *el, double *X, const double *xin, double h) {
   double guess[NS], g[NS];
@@ -73,7 +148,7 @@ static double held_newton(Element *el, double *X, const double *xin, double h) {
       }
       if (!(r < KAPPA * previous) || it == MAX_SIMPLIFIED) break;
       previous = r;
-      rlu_solve_n(el->lu, el->piv, g, NS);
+      STAGE_LU_SOLVE(el->lu, el->piv, g, 1);
       for (int i = 0; i < NS; ++i) X[i] -= g[i];
       ++el->simplified;
     }
@@ -87,14 +162,15 @@ static double held_newton(Element *el, double *X, const double *xin, double h) {
   memcpy(X, guess, sizeof guess);
   return solve_element(el, X, xin, h, 0);
 }
-#endif
 
 /* One element from x (replaced by its end state). inc holds the previous element's stage
  * increments X_i - x_in (zero at a start); its quadratic through (0, 1/3, 1), evaluated at
- * 4/3 and 2, is the first guess. A sine test's element also has a memory (NULL if none): the
- * root minus that guess at the same element of the cycle before (NaN first: none yet), added
- * to the guess. Near periodic steady state the guess's error repeats from cycle to cycle, so
- * the guess is then mostly converged already. Returns the element's residual. */
+ * 4/3 and 2, is the first guess (a measured record's: the last increments). An element
+ * also has a memory (NULL if none): the root minus that guess at the same element of the
+ * cycle before (NaN first: none yet), added to the guess; a sine test's elements have one, a
+ * record's have one in its pre-roll and in its first cycle (the pre-roll's inputs again).
+ * Near periodic steady state the guess's error repeats from cycle to cycle, so the guess is
+ * then mostly converged already. Solved by held_newton. Returns the element's residual. */
 static double step(Element *el, double *x, double *inc, double h, double *memory) {
   double X[NS], guess[NS];
   for (int j = 0; j < NX; ++j) {
@@ -106,7 +182,6 @@ static double step(Element *el, double *x, double *inc, double h, double *memory
     X[NX + j] = x[j] + inc[NX + j];
 #endif
   }
-#ifdef SINE_INPUT
   memcpy(guess, X, sizeof guess);
   if (memory && !isnan(memory[0]))
     for (int j = 0; j < NS; ++j) X[j] += memory[j];
@@ -115,34 +190,40 @@ static double step(Element *el, double *x, double *inc, double h, double *memory
     for (int j = 0; j < NS; ++j) memory[j] = X[j] - guess[j];
     if (!(r <= TOLERANCE)) memory[0] = NAN;
   }
-#else
-  (void)guess, (void)memory;
-  double r = refreshing_newton(el, X, x, h);
-#endif
   for (int j = 0; j < NS; ++j) inc[j] = X[j] - x[j % NX];
   memcpy(x, X + NX, NX * sizeof(double));
   return r;
 }
 
-/* An element of length h from tau0 (written to *tau if tau is not NULL: the sine input's
- * element start) that, if it does not converge, is replaced by two of half the length,
+/* An element of length h from tau0 (for a sine test, sine is not NULL: its input is set from
+ * the element's phases, tabulated in `phases` or, if NULL, computed here) that, if it does
+ * not converge, is replaced by two of half the length,
  * recursively up to MAX_REFINE times: where the step is too long for a root to exist (a valve
  * law's fold), the discretisation is refined there instead of failing (at worst 31 elements
  * are tried, each with solve_element's restarts). stats[2] counts the elements refined.
  * Returns the largest residual of the elements finally taken. */
 #define MAX_REFINE 4
 static double refined_step(Element *el, double *x, double *inc, double tau0, double h,
-                           double *tau, int depth, long long *refined, double *memory) {
+                           Sine *sine, const double *phases, int depth, long long *refined,
+                           double *memory) {
   double x_in[NX];
   memcpy(x_in, x, sizeof x_in);
-  if (tau) *tau = tau0;
+#ifdef SINE_INPUT
+  double sc[2 * N_TIMES];
+  if (!phases) element_phases(sc, tau0, h), phases = sc;
+  sine->tau = tau0;
+  sine_input(sine, phases, x);
+#else
+  (void)sine, (void)phases;
+#endif
   double r = step(el, x, inc, h, memory);
   if (r <= TOLERANCE || depth >= MAX_REFINE) return r;
   ++*refined;
   memcpy(x, x_in, sizeof x_in);
   memset(inc, 0, NS * sizeof(double)); /* the predictor assumes equal elements */
-  double a = refined_step(el, x, inc, tau0, 0.5 * h, tau, depth + 1, refined, NULL);
-  double b = refined_step(el, x, inc, tau0 + 0.5 * h, 0.5 * h, tau, depth + 1, refined, NULL);
+  double a = refined_step(el, x, inc, tau0, 0.5 * h, sine, NULL, depth + 1, refined, NULL);
+  double b = refined_step(el, x, inc, tau0 + 0.5 * h, 0.5 * h, sine, NULL, depth + 1, refined,
+                          NULL);
   memset(inc, 0, NS * sizeof(double));
   return (a > b || isnan(a)) ? a : b;
 }
@@ -161,14 +242,17 @@ static double force_at(Element *el, const double *state, double x, double v) {
 
 /* The element of these rig tests, parameters p. Returns 0, or -1 without memory. */
 static int rig_element(Element *el, const double *p) {
+  casadi_work *works[6];
+  int n = 0;
+  works[n++] = radau_g_work, works[n++] = radau_gj_work;
+  works[n++] = rig_force_work, works[n++] = rig_outputs_work;
 #if NSTAGES == 3
-  casadi_work *const works[5] = {radau_g_work, radau_gj_work, rig_force_work, rig_outputs_work,
-                                 radau_err_work};
-  if (element_init(el, radau_g, radau_gj, works, 5, TOLERANCE, MAX_NEWTON) != 0) return -1;
-#else
-  casadi_work *const works[4] = {radau_g_work, radau_gj_work, rig_force_work, rig_outputs_work};
-  if (element_init(el, radau_g, radau_gj, works, 4, TOLERANCE, MAX_NEWTON) != 0) return -1;
+  works[n++] = radau_err_work;
 #endif
+#ifdef SINE_INPUT
+  works[n++] = radau_in_work;
+#endif
+  if (element_init(el, radau_g, radau_gj, works, n, TOLERANCE, MAX_NEWTON) != 0) return -1;
   el->arg[3] = p;
   return 0;
 }
@@ -211,8 +295,9 @@ FDIDENT_EXPORT int outputs_at(int n, const double *states, const double *x, cons
  * += restarts, stats[2] += refined (2 stages) or rejected (3 stages) elements; with 3 stages
  * also stats[3] += simplified-Newton steps, stats[4] += accepted elements. With 2 stages the
  * elements are NE equal ones per output interval; with 3 stages they are error-controlled
- * (rtol, atol on the scaled states), at most one output interval long. Returns 0, or -1 if
- * out of memory. */
+ * (rtol, atol on the scaled states), at most one output interval long. `phases`: with 2
+ * stages, the table sine_phases(points) (or NULL: each element's phases computed as it is
+ * taken; the same numbers); not used with 3 stages. Returns 0, or -1 if out of memory. */
 #if NSTAGES == 3
 /* The 3-stage element from x over h (x replaced by its end state if accepted), from the
  * stage guess in X. Returns its weighted error norm (RADAU5's estimate, weights
@@ -245,17 +330,19 @@ static double controlled_element(Element *el, double *X, double *x, double h, do
  * residual of the elements taken; counts[0] += accepted, counts[1] += rejected. */
 static double controlled_cycle(Element *el, StepControl *control, double *x, double *inc,
                                double *h, double *h_last, int points, double h_max,
-                               double *tau_arg, double rtol, double atol, double *grid,
+                               Sine *sine, double rtol, double atol, double *grid,
                                long long *counts) {
   const double h_min = 1e-6 / points;
-  double tau = 0.0, worst = 0.0, X[NS];
+  double tau = 0.0, worst = 0.0, X[NS], sc[2 * N_TIMES];
   int next = 1; /* the next output point to fill */
   memcpy(grid, x, NX * sizeof(double));
   while (tau < 1.0) {
     double left = 1.0 - tau, step = *h;
     if (*h >= left * (1.0 - 1e-9)) step = left;   /* finish the cycle */
     else if (*h > 0.5 * left) step = 0.5 * left; /* two equal pieces, not a sliver */
-    *tau_arg = tau;
+    element_phases(sc, tau, step);
+    sine->tau = tau;
+    sine_input(sine, sc, x);
     predict_stages(X, x, inc, step, *h_last);
     double r, err = controlled_element(el, X, x, step, rtol, atol, &r);
     if (!(err <= 1.0) && step > h_min) { /* too long (or not converged): shorten, retry */
@@ -284,8 +371,8 @@ static double controlled_cycle(Element *el, StepControl *control, double *x, dou
 
 FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, const double *x0,
               const double *p, int points, int max_cycles, double steady, double rtol,
-              double atol, double max_element, double *out, int *cycles, double *change, double *residual,
-              long long *stats) {
+              double atol, double max_element, const double *phases, double *out, int *cycles,
+              double *change, double *residual, long long *stats) {
   Element wk;
   if (rig_element(&wk, p) != 0) return -1;
   const double h = 1.0 / ((double)points * NE); /* element length [cycles] */
@@ -294,6 +381,7 @@ FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, 
 #if NSTAGES == 3
   long long counts[2] = {0, 0}; /* accepted, rejected elements */
   wk.hold_lu = 0; /* refreshing_newton takes a new dG/dX per element */
+  (void)phases;
 #else
   (void)rtol, (void)atol, (void)max_element;
   double *memory = (double *)malloc(sizeof(double) * NS * (size_t)points * NE);
@@ -304,7 +392,10 @@ FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, 
 #endif
   for (int k = 0; k < n_runs; ++k) {
     double *grid = out + (size_t)(points + 1) * NX * k;
-    double x[NX], inc[NS], u[3] = {amp[k], freq[k], 0.0};
+    double x[NX], inc[NS];
+    Sine sine;
+    sine.amplitude = amp[k], sine.frequency = freq[k], sine.tau = 0.0, sine.el = &wk;
+    wk.time = &sine.tau, wk.input = sub_element_input, wk.context = &sine;
     double previous[2] = {0.0, 0.0}, worst = 0.0;
 #if NSTAGES == 3
     double h_next = fmin(h, max_element), h_last = h_next;
@@ -315,7 +406,7 @@ FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, 
 #if NSTAGES == 2
     for (int e = 0; e < points * NE; ++e) memory[(size_t)NS * e] = NAN; /* no cycle before */
 #endif
-    wk.arg[2] = u;
+    wk.arg[2] = sine.u;
     memcpy(x, x0 + NX * k, sizeof x);
     memset(inc, 0, sizeof inc);
     change[k] = INFINITY;
@@ -328,15 +419,17 @@ FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, 
 #if NSTAGES == 3
         if (i == 0) {
           double r = controlled_cycle(&wk, &control, x, inc, &h_next, &h_last, points,
-                                      max_element, &u[2], rtol, atol, grid, counts);
+                                      max_element, &sine, rtol, atol, grid, counts);
           if (!(r <= worst)) worst = r;
           if (!(worst <= TOLERANCE)) break;
         }
         memcpy(x, grid + NX * i, sizeof x); /* the end of the cycle at i = points */
 #else
         for (int e = 0; i > 0 && e < NE && worst <= TOLERANCE; ++e) {
-          double r = refined_step(&wk, x, inc, ((double)(i - 1) * NE + e) * h, h, &u[2], 0,
-                                  &refined, memory + (size_t)NS * ((i - 1) * NE + e));
+          const int element = (i - 1) * NE + e;
+          double r = refined_step(&wk, x, inc, ((double)(i - 1) * NE + e) * h, h, &sine,
+                                  phases ? phases + (size_t)2 * N_TIMES * element : NULL, 0,
+                                  &refined, memory + (size_t)NS * element);
           if (!(r <= worst)) worst = r; /* a NaN residual sticks */
         }
 #endif
@@ -373,7 +466,8 @@ FDIDENT_EXPORT int sine_runs(int n_runs, const double *amp, const double *freq, 
  * after each (at its x_mid and v) to peaks. Stops at the first sample that does not converge
  * and returns its residual (else the largest). */
 static double samples(Element *wk, double *x, double *inc, const double *u, int s0, int s1,
-                      double *out, double *residual, double *peaks, long long *refined) {
+                      double *out, double *residual, double *peaks, long long *refined,
+                      double *memory, int n_memory) {
   double ue[N_ELEMENT_INPUTS], worst = 0.0;
   wk->arg[2] = ue;
   peaks[0] = -INFINITY, peaks[1] = INFINITY;
@@ -381,7 +475,8 @@ static double samples(Element *wk, double *x, double *inc, const double *u, int 
     double sample_worst = 0.0;
     for (int e = 0; e < NE && sample_worst <= TOLERANCE; ++e) {
       element_input(ue, u + NU * s, e);
-      double r = refined_step(wk, x, inc, 0.0, 1.0 / NE, NULL, 0, refined, NULL);
+      double *m = memory && s < n_memory ? memory + (size_t)NS * (s * NE + e) : NULL;
+      double r = refined_step(wk, x, inc, 0.0, 1.0 / NE, NULL, NULL, 0, refined, m);
       if (!(r <= sample_worst)) sample_worst = r;
     }
     if (out) memcpy(out + NX * s, x, NX * sizeof(double));
@@ -410,6 +505,15 @@ FDIDENT_EXPORT int measured_run(int n_samples, int n_cycle, const double *x0, co
                                 double *preroll_residual, long long *stats) {
   Element wk;
   if (rig_element(&wk, p) != 0) return -1;
+  double *memory = NULL;
+  if (n_cycle > 0) {
+    memory = (double *)malloc(sizeof(double) * NS * (size_t)n_cycle * NE);
+    if (!memory) {
+      element_free(&wk);
+      return -1;
+    }
+    for (int e = 0; e < n_cycle * NE; ++e) memory[(size_t)NS * e] = NAN; /* none yet */
+  }
   long long refined = 0;
   double x[NX], inc[NS], peaks[2], previous[2] = {0.0, 0.0};
   memcpy(x, x0, sizeof x);
@@ -419,7 +523,8 @@ FDIDENT_EXPORT int measured_run(int n_samples, int n_cycle, const double *x0, co
   *preroll_residual = 0.0;
   while (n_cycle > 0 && *cycles < max_cycles) {
     ++*cycles;
-    *preroll_residual = samples(&wk, x, inc, u, 0, n_cycle, NULL, NULL, peaks, &refined);
+    *preroll_residual = samples(&wk, x, inc, u, 0, n_cycle, NULL, NULL, peaks, &refined,
+                                memory, n_cycle);
     if (!(*preroll_residual <= TOLERANCE)) break;
     if (*cycles > 1 && settled(peaks, previous, steady, change)) break;
     previous[0] = peaks[0], previous[1] = peaks[1];
@@ -427,8 +532,10 @@ FDIDENT_EXPORT int measured_run(int n_samples, int n_cycle, const double *x0, co
   memcpy(start, x, sizeof x);
   for (int s = 0; s < n_samples; ++s) residual[s] = NAN;
   if (*preroll_residual <= TOLERANCE)
-    samples(&wk, x, inc, u, 0, n_samples, states, residual, peaks, &refined);
+    samples(&wk, x, inc, u, 0, n_samples, states, residual, peaks, &refined, memory, n_cycle);
+  stats[3] += wk.simplified;
   count(&wk, refined, stats);
+  free(memory);
   element_free(&wk);
   return 0;
 }

@@ -9,7 +9,9 @@ Two simulations, each compiled once per model and cached
   midpoint), ``elements`` per sample;
 - :class:`SineMap`, sine tests x(t) = a·sin(2πft) to periodic steady state, in normalised time
   τ = f·t, ``elements`` per output interval, with the analytic displacement and velocity at
-  the stage times τ₀ + c_i·h (c = 1/3, 1); or, with ``stages=3``, order-5 elements whose
+  the stage times τ₀ + c_i·h (c = 1/3, 1) as the element's input (their sin and cos
+  tabulated once per output grid, :meth:`SineMap.phases`); or, with ``stages=3``, order-5
+  elements whose
   lengths RADAU5's embedded estimate sets (dense output between output points). As in the
   fit's map the balances are collocated in conservation form; with a moving piston the stored
   volume also changes through x:
@@ -21,10 +23,12 @@ Two simulations, each compiled once per model and cached
 
 Every element is solved to max|G| ≤ 1e-10 [MPa, cm³] (:data:`fdident.integrate.radau.TOLERANCE`)
 by the fit's element solver (``radau_element.h``); the C only gets there faster (a quadratic
-predictor, Newton steps that keep ∂G/∂X while the residual falls fast; for the sine tests
-simplified Newton with the LU factors of an earlier element's ∂G/∂X, kept while it contracts
-at least 1000-fold per step, and the guess corrected by its error at the same element of the
-cycle before) and falls back to the fit's damped, restarted Newton. A run whose element
+predictor for the sine tests, the last increments for a record; simplified Newton with the
+LU factors of an earlier element's ∂G/∂X, kept while it contracts at least 100-fold per
+step, and the guess corrected by its error at the same element of the cycle before, a
+record's in its pre-roll and first cycle; Newton steps that keep ∂G/∂X while the residual
+falls fast; the stage LU with its loops written out, :func:`unrolled_lu`) and falls back to
+the fit's damped, restarted Newton. A run whose element
 did not converge reports its residual, and :class:`fdident.simulate.Simulator` raises on it.
 """
 
@@ -60,6 +64,58 @@ _STATS = ("newton_iterations", "restarts", "refined_elements", "simplified_itera
 
 def _pointer(array: np.ndarray):
     return array.ctypes.data_as(_DOUBLE_P)
+
+
+def unrolled_lu(n: int) -> str:
+    """C of ``lu_factor_pivots`` and ``lu_solve_pivots`` (``radau_element.h``) for n x n,
+    their loops over rows and columns written out (``stage_lu_factor``, ``stage_lu_solve``;
+    the row swaps of the pivots stay loops), for the element solver of this n (the
+    ``STAGE_LU_FACTOR`` / ``STAGE_LU_SOLVE`` of the header): the same operations in the same
+    order, so the same results to the last bit, in about half the instructions of the loops
+    (no index arithmetic or loop tests; the solve's right-hand side in registers)."""
+    f = ["static inline int stage_lu_factor(double *A, int *piv, int inverse) {",
+         "  int r;", "  double big, q = 0.0, a = 0.0;"]  # fmt: skip
+    for k in range(n):
+        f.append(f"  r = {k}, big = fabs(A[{k + n * k}]);")
+        f += [f"  if (fabs(A[{i + n * k}]) > big) big = fabs(A[{i + n * k}]), r = {i};"
+              for i in range(k + 1, n)]  # fmt: skip
+        f += ["  if (!(big > 0.0) || !(big < INFINITY)) return 0;", f"  piv[{k}] = r;",
+              f"  if (r != {k})", f"    for (int j = 0; j < {n}; ++j) {{",
+              f"      double t = A[{k} + {n} * j];", f"      A[{k} + {n} * j] = A[r + {n} * j];",
+              f"      A[r + {n} * j] = t;", "    }"]  # fmt: skip
+        if k + 1 < n:
+            f.append("  if (inverse) {")
+            f.append(f"    q = 1.0 / A[{k + n * k}], A[{k + n * k}] = q;")
+            f += [f"    A[{i + n * k}] *= q;" for i in range(k + 1, n)]
+            f.append("  } else {")
+            f += [f"    A[{i + n * k}] /= A[{k + n * k}];" for i in range(k + 1, n)]
+            f.append("  }")
+        else:
+            f.append(f"  if (inverse) A[{k + n * k}] = 1.0 / A[{k + n * k}];")
+        for j in range(k + 1, n):
+            f.append(f"  a = A[{k + n * j}];")
+            f.append("  if (a != 0.0) {")
+            f += [f"    A[{i + n * j}] -= A[{i + n * k}] * a;" for i in range(k + 1, n)]
+            f.append("  }")
+    f += ["  return 1;", "}"]
+    b = ", ".join(f"b{i} = b[{i}]" for i in range(n))
+    s = ["static inline void stage_lu_solve(const double *A, const int *piv, double *b,",
+         "                                  int inverse) {",
+         f"  for (int k = 0; k < {n}; ++k) {{", "    double t = b[k];", "    b[k] = b[piv[k]];",
+         "    b[piv[k]] = t;", "  }", f"  double {b};"]  # fmt: skip
+    for j in range(n):  # forward: L has a unit diagonal
+        s += [f"  b{i} -= A[{i + n * j}] * b{j};" for i in range(j + 1, n)]
+    for j in range(n - 1, -1, -1):  # back
+        s.append(f"  if (inverse) b{j} *= A[{j + n * j}];")
+        s.append(f"  else b{j} /= A[{j + n * j}];")
+        s += [f"  b{i} -= A[{i + n * j}] * b{j};" for i in range(j)]
+    s += [f"  b[{i}] = b{i};" for i in range(n)]
+    s.append("}")
+    defines = [
+        "#define STAGE_LU_FACTOR(A, piv, inverse) stage_lu_factor(A, piv, inverse)",
+        "#define STAGE_LU_SOLVE(A, piv, b, inverse) stage_lu_solve(A, piv, b, inverse)",
+    ]
+    return "\n".join(["#include <math.h>", *f, *s, *defines, ""])
 
 
 class _Compiled:
@@ -101,8 +157,9 @@ class _Compiled:
                    f"#define NE {int(elements)}\n{c_defines(tableau(stages))}"
                    f"{cls.defines}")  # fmt: skip
         driver = files("fdident").joinpath("compiled.c").read_text()
+        lu = unrolled_lu(stages * m.n_states)
         return {f"{cls.name}_element.c": generated_c(cls.name, merged(functions), FAST_POW, True),
-                f"{cls.name}.c": defines + driver}  # fmt: skip
+                f"{cls.name}.c": defines + lu + driver}  # fmt: skip
 
     def outputs(self, states: np.ndarray, x: np.ndarray, v: np.ndarray, p) -> dict:
         """As :meth:`fdident.model.damper.DamperModel.evaluate_outputs`, in C."""
@@ -206,6 +263,17 @@ class SineMap(_Compiled):
     def _element_functions(model: DamperModel, stages: int = 2) -> list[ca.Function]:
         return sine_element(model, stages)
 
+    def phases(self, points: int) -> np.ndarray:
+        """sin and cos of 2πτ at the start and stage times of each element of a cycle of
+        ``points`` output intervals (2 stages; C's ``sine_phases``), computed once per grid:
+        (points·elements, 2·(stages + 1))."""
+        tables = self.__dict__.setdefault("_phases", {})
+        if points not in tables:
+            table = np.empty((points * self.elements, 2 * (self.stages + 1)))
+            self._lib.sine_phases(ctypes.c_int(points), _pointer(table))
+            tables[points] = table
+        return tables[points]
+
     def run(self, amplitudes, frequencies, x0: np.ndarray, p, points: int, max_cycles: int,
             steady_tolerance: float, rtol: float = 1e-6, atol: float = 1e-8,
             max_element: float = 1.0, outputs: bool = False) -> SineRuns:  # fmt: skip
@@ -250,6 +318,7 @@ class SineMap(_Compiled):
         sin_phase, cos_phase = np.sin(phase), np.cos(phase)
         pending = iter(range(n))
         lock = threading.Lock()
+        phases = _pointer(self.phases(points)) if self.stages == 2 else None
 
         def worker(i):
             out = np.empty((points + 1, self.n_x))
@@ -265,7 +334,7 @@ class SineMap(_Compiled):
                     ctypes.c_int(1), _pointer(a), _pointer(f), _pointer(x), _pointer(p),
                     ctypes.c_int(points), ctypes.c_int(max_cycles),
                     ctypes.c_double(steady_tolerance), ctypes.c_double(rtol),
-                    ctypes.c_double(atol), ctypes.c_double(max_element),
+                    ctypes.c_double(atol), ctypes.c_double(max_element), phases,
                     _pointer(out), c.ctypes.data_as(_INT_P),
                     _pointer(d), _pointer(r), stats[i].ctypes.data_as(_LONG_P),
                 )  # fmt: skip
