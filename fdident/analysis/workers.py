@@ -18,6 +18,7 @@ ends and reaps every worker, also after an error (SIGTERM ends a worker at once)
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -123,7 +124,14 @@ class SideWorkers:
         parent, child = context.Pipe()
         process = context.Process(target=_serve, args=(child, task), daemon=True,
                                   name=f"fdident-side-{index}")  # fmt: skip
-        process.start()
+        # forked with the stop signals blocked: a SIGTERM sent before the worker has reset
+        # the handlers it was forked with waits until it has (it would raise the parent's
+        # Interrupted there and print a traceback beside the parent's error message)
+        previous = signal.pthread_sigmask(signal.SIG_BLOCK, _stop_signals())
+        try:
+            process.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
         child.close()
         self._workers.append((process, parent))
         self._pending.append([])
@@ -229,13 +237,19 @@ class SideWorkers:
         self._workers = []
 
 
+def _stop_signals() -> set[signal.Signals]:
+    """The signals that stop a worker (SIGINT ignored, the others by default), blocked
+    from its fork until its handlers are reset."""
+    names = ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
+    return {getattr(signal, name) for name in names if hasattr(signal, name)}
+
+
 def _serve(connection, first) -> None:
     """A worker's loop: warm the imports, run the first task, then each task received until
     ``None``; send back ``("ok", value)``, ``("error", exception)`` or, if that does not
     pickle, ``("unpicklable", text)``."""
     import gc
     import importlib
-    import signal
 
     # the parent's objects left out of this process's garbage collections: walking them
     # (a fit's whole heap) would cost time and copy the pages it touches
@@ -244,9 +258,9 @@ def _serve(connection, first) -> None:
     # without the handlers it was forked with (fdident.outputs' staged output is the
     # parent's).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    for name in ("SIGTERM", "SIGHUP", "SIGQUIT"):
-        if hasattr(signal, name):
-            signal.signal(getattr(signal, name), signal.SIG_DFL)
+    for signum in _stop_signals() - {signal.SIGINT}:
+        signal.signal(signum, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _stop_signals())  # blocked since the fork
     if first is not None:
         _answer(connection, *first, {})
     if "matplotlib" not in sys.modules:

@@ -134,3 +134,37 @@ def test_a_worker_that_dies_is_a_worker_error():
 
 def test_the_workers_import_what_the_figures_need():
     assert "fdident.analysis.plots" in workers.WARM_IMPORTS
+
+
+#: A fresh interpreter (one thread, so it forks even under pytest-xdist) that stops a worker
+#: at once while the worker still runs with the parent's SIGTERM handler (its start slowed
+#: by a patched ``gc.freeze``, which it calls before resetting the handlers).
+STOPPED_AT_ONCE = """
+import gc, sys, time
+from fdident.analysis.workers import SideWorkers
+from fdident.outputs import interruptible
+gc.freeze = lambda: time.sleep(0.5)
+with interruptible():
+    side = SideWorkers(1)
+    assert side.count == 1, "not forked"
+    process = side._workers[0][0]
+    side.close(error=True)
+print("exit", process.exitcode)
+"""
+
+
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="one core: nothing is forked")
+def test_a_worker_stopped_before_its_handlers_are_reset_ends_quietly():
+    """A command that fails at once (e.g. a missing file) stops the worker it forked at its
+    start; the worker still has the parent's handlers then, and with them it raised the
+    parent's Interrupted and printed a traceback beside the command's error message."""
+    import signal
+    import subprocess
+    import sys
+
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    done = subprocess.run([sys.executable, "-c", STOPPED_AT_ONCE], capture_output=True,
+                          text=True, timeout=60, env=env)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["exit", str(-signal.SIGTERM)]
+    assert done.stderr == ""
