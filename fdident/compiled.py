@@ -51,6 +51,7 @@ from fdident.integrate.elements import (
     sample_element,
     sine_element,
 )
+from fdident.integrate.inputs import unit_cycle
 from fdident.integrate.radau import c_defines, tableau
 from fdident.model.damper import OUTPUT_NAMES, DamperModel
 
@@ -314,8 +315,7 @@ class SineMap(_Compiled):
         threads = min(self.threads, n)
         stats = [np.zeros(len(_STATS), dtype=np.int64) for _ in range(threads)]
         results = [None] * n if outputs else None
-        phase = 2.0 * np.pi * (np.arange(points + 1) / points)  # last cycle's grid, τ = i / points
-        sin_phase, cos_phase = np.sin(phase), np.cos(phase)
+        _, sin_phase, cos_phase = unit_cycle(points)  # the last cycle's grid
         pending = iter(range(n))
         lock = threading.Lock()
         phases = _pointer(self.phases(points)) if self.stages == 2 else None

@@ -15,14 +15,14 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass, field, fields
-from functools import cached_property, lru_cache
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
 import pandas as pd
 
 from fdident.errors import ConfigError, SimulationError, StrokeError
-from fdident.integrate.inputs import INPUTS, sample_inputs
+from fdident.integrate.inputs import INPUTS, sample_inputs, unit_cycle
 from fdident.integrate.radau import TOLERANCE as RADAU_TOLERANCE
 from fdident.model.damper import DamperModel, stroke_limits
 from fdident.parameters import ParameterSet
@@ -183,17 +183,6 @@ def cycle_samples(time: np.ndarray, frequency: float) -> int:
     """Sample intervals of a record's first cycle (at least 2, at most the record's own):
     what its pre-roll repeats."""
     return min(max(int(np.searchsorted(time, time[0] + 1.0 / frequency)), 2), time.size - 1)
-
-
-@lru_cache(maxsize=8)
-def _unit_cycle(points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """τ = i / points (i = 0 .. points) and sin 2πτ, cos 2πτ: the same for every sine test of
-    a plan, computed once (read-only)."""
-    tau = np.arange(0, points + 1) / points
-    arrays = (tau, np.sin(2 * np.pi * tau), np.cos(2 * np.pi * tau))
-    for array in arrays:
-        array.flags.writeable = False
-    return arrays
 
 
 class Simulator:
@@ -368,7 +357,7 @@ class Simulator:
 
     def _cycle_grid(self, run: SineRun):
         """Normalised time τ, displacement and velocity on the output grid of one cycle."""
-        tau, sin, cos = _unit_cycle(self.settings.points_per_cycle)
+        tau, sin, cos = unit_cycle(self.settings.points_per_cycle)
         x = run.amplitude * sin
         v = 2 * np.pi * run.frequency * run.amplitude * cos
         return tau, x, v

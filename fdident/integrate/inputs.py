@@ -1,4 +1,5 @@
-"""The sample inputs of a measured record: what the sample maps integrate over one interval.
+"""The sample inputs of a measured record: what the sample maps integrate over one interval;
+and the output grid of a sine test's cycle (:func:`unit_cycle`).
 
 A leaf module (numpy only): the fit's sample map (:mod:`fdident.identify.radau`), the
 compiled simulation of measured records (:mod:`fdident.compiled`), the CVODES reference
@@ -8,6 +9,8 @@ times in C.
 """
 
 from __future__ import annotations
+
+from functools import lru_cache
 
 import numpy as np
 
@@ -43,3 +46,14 @@ def hermite_velocity(inputs: np.ndarray, tau: float) -> np.ndarray:
     v_mean, v_start, v_end = inputs[1], inputs[2], inputs[3]
     return (v_mean * 6.0 * tau * (1.0 - tau) + v_start * (1.0 - 4.0 * tau + 3.0 * tau * tau)
             + v_end * (3.0 * tau * tau - 2.0 * tau))  # fmt: skip
+
+
+@lru_cache(maxsize=8)
+def unit_cycle(points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """τ = i / points (i = 0 .. points) and sin 2πτ, cos 2πτ: the output grid of one cycle of
+    every sine test x = a·sin 2πτ of a plan, computed once (read-only)."""
+    tau = np.arange(0, points + 1) / points
+    arrays = (tau, np.sin(2 * np.pi * tau), np.cos(2 * np.pi * tau))
+    for array in arrays:
+        array.flags.writeable = False
+    return arrays
