@@ -478,8 +478,9 @@ static inline void transformed_jacobian(Element *el, const double *X, const doub
  * identity and the first m rows of B those of the identity shifted by m: row i < m of
  * E = s A - B (s the shift L11/h or (L22 + i L32)/h) reads s x_i - x_(i+m) = w_i. Then
  * x_i = (w_i + x_(i+m)) / s is eliminated (RADAU5's M1 = M2 = m, Hairer & Wanner's second
- * order systems): the NX_FACTORED = NX - m rows after them, with the position columns E_(.,i) / s =
- * A_(.,i) - B_(.,i) / s (P1, P2) added to the columns i + m, are the systems factored. The
+ * order systems): the NX_FACTORED = NX - m rows after them, with the position columns
+ * E_(.,i) / s = A_(.,i) - B_(.,i) / s (P1, P2) added to the columns i + m, are the systems
+ * factored. The
  * same solutions to rounding, from systems of order NX_FACTORED (6 instead of 8 for the car). */
 static inline void transformed_factor(Element *el, double h) {
   double *E1 = el->E1;
@@ -500,13 +501,15 @@ static inline void transformed_factor(Element *el, double h) {
       for (int i = 0; i < NX_FACTORED; ++i) {
         double a = el->M3[(i + m) + NX * c], b = el->J3[(i + m) + NX * c];
         double p1 = a - b * el->q1, p2r = a - b * el->q2r, p2i = -b * el->q2i;
-        el->P1[i + NX_FACTORED * c] = p1, el->P2r[i + NX_FACTORED * c] = p2r, el->P2i[i + NX_FACTORED * c] = p2i;
-        E1[i + NX_FACTORED * c] += p1, el->E2r[i + NX_FACTORED * c] += p2r, el->E2i[i + NX_FACTORED * c] += p2i;
+        int k = i + NX_FACTORED * c;
+        el->P1[k] = p1, el->P2r[k] = p2r, el->P2i[k] = p2i;
+        E1[k] += p1, el->E2r[k] += p2r, el->E2i[k] += p2i;
       }
   }
 #endif
   el->factorisations += 2;
-  el->e_valid = rlu_factor_n(E1, el->p1, NX_FACTORED) && clu_factor_n(el->E2r, el->E2i, el->p2, NX_FACTORED);
+  el->e_valid = rlu_factor_n(E1, el->p1, NX_FACTORED) &&
+                clu_factor_n(el->E2r, el->E2i, el->p2, NX_FACTORED);
   el->h_e = h;
 }
 
