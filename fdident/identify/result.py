@@ -456,6 +456,12 @@ def conditioning_lines(conditioning) -> list[str]:
     return lines + [f"- {name}: {text}" for name, text in conditioning.items()]
 
 
+#: The largest |ln factor| of a log-scaled parameter's interval that is formed (e^700 is near
+#: the largest double): a wider spread, or a shift that moves the centre further, leaves the
+#: interval unresolved, (0, ∞).
+LOG_FACTOR_LIMIT = 700.0
+
+
 def _intervals(problem, values, slope, cov: Covariance):
     """Standard errors [SI] and 95 % intervals of the free parameters from one covariance:
     symmetric in the scaled θ (a log-scaled parameter's interval is a factor either way)
@@ -467,8 +473,12 @@ def _intervals(problem, values, slope, cov: Covariance):
         std[name] = float(slope[i] * se)
         shift = 0.0 if cov.shift is None else float(cov.shift[i])
         if problem.scaling.kinds[i] == "log":
-            centre = values[i] * math.exp(shift) if math.isfinite(shift) else values[i]
-            spread = math.exp(min(t * se, 700.0)) if math.isfinite(se) else math.inf
+            shift = shift if math.isfinite(shift) else 0.0
+            if abs(shift) > LOG_FACTOR_LIMIT:  # a centre e^shift beyond floating point
+                ci[name] = (0.0, math.inf)  # unresolved
+                continue
+            centre = values[i] * math.exp(shift)
+            spread = math.exp(min(t * se, LOG_FACTOR_LIMIT)) if math.isfinite(se) else math.inf
             ci[name] = (centre / spread, centre * spread)  # unresolved: (0, inf)
         else:
             centre = values[i] + slope[i] * shift if math.isfinite(shift) else values[i]

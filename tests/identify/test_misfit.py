@@ -3,6 +3,8 @@ whose discrepancy is known."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from fdident.identify.misfit import (
@@ -227,6 +229,25 @@ def test_a_shifted_interval_is_centred_on_the_estimate_plus_its_shift():
     cov.shift = None
     _, ci = _intervals(problem, values, slope, cov)
     assert np.allclose(ci["b"], (10.0 - t * 0.6, 10.0 + t * 0.6))
+
+
+def test_a_shift_beyond_floating_point_leaves_the_interval_unresolved():
+    """A log-scaled parameter the equal-weight step moves by e^±800 (a blind damper's
+    undetermined F_0a did): its interval is (0, ∞), not an OverflowError that ends the fit
+    (nor (0, 0) the other way); the other parameter's interval stands."""
+    from types import SimpleNamespace
+
+    from fdident.identify.result import _intervals
+    from fdident.identify.uncertainty import Covariance
+
+    problem = SimpleNamespace(free=["a", "b"], scaling=SimpleNamespace(kinds=["log", "log"]))
+    values, slope = np.array([2.0, 10.0]), np.array([2.0, 10.0])
+    for far in (800.0, -800.0):
+        cov = Covariance("x", np.diag([0.01, 0.04]), 10**6, shift=np.array([far, 0.5]))
+        _, ci = _intervals(problem, values, slope, cov)
+        assert ci["a"] == (0.0, math.inf)
+        centre, spread = 10.0 * np.exp(0.5), np.exp(t_quantile(10**6) * 0.2)
+        assert np.allclose(ci["b"], (centre / spread, centre * spread))
 
 
 def test_floor_quadrature_combines_the_floor_and_the_bound_in_quadrature():
